@@ -1,0 +1,38 @@
+# QuietPaw: `make demo` and `make test` do everything on a fresh machine.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+STAMP  := $(VENV)/.installed
+
+# Offline machines keep the Go2 model beside the project; point mujoco-menagerie at it
+# only when that folder exists (elsewhere the package downloads the model itself).
+SHARED_MENAGERIE := $(abspath ../shared/menagerie)
+ifneq ($(wildcard $(SHARED_MENAGERIE)/unitree_go2),)
+export MENAGERIE_ROOT ?= $(SHARED_MENAGERIE)
+endif
+# Two physics threads and two torch threads on a 2-core machine unless told otherwise.
+export OMP_NUM_THREADS ?= 2
+
+.PHONY: install test demo bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	# CPU build of torch first: a bare `torch` requirement would pull a multi-GB CUDA build.
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e ".[test]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+demo: $(STAMP)
+	$(VENV)/bin/quietpaw demo
+
+bench: $(STAMP)
+	$(VENV)/bin/quietpaw bench env --num-envs 1024 --steps 200
+
+clean:
+	rm -rf $(VENV) demo-output .pytest_cache
