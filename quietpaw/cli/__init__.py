@@ -12,7 +12,7 @@ import importlib
 import sys
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
-COMMANDS = ("bench",)
+COMMANDS = ("bench", "report", "audio", "train")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,39 @@
+"""`quietpaw bench`: throughput measurements (environment, training)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure throughput")
+    bsub = p.add_subparsers(dest="what", metavar="WHAT")
+    bsub.required = True
+
+    e = bsub.add_parser("env", help="task steps/s against bare physics steps/s")
+    e.add_argument("--num-envs", type=int, default=1024)
+    e.add_argument("--steps", type=int, default=200, help="policy steps to time (per measurement)")
+    e.add_argument("--scene", choices=("mjx", "full"), default="mjx")
+    e.add_argument("--terrain", choices=("flat", "rough"), default="flat")
+    e.add_argument("--threads", type=int, default=None, help="physics threads (default: all cores)")
+    e.add_argument("--no-randomization", action="store_true", help="switch domain randomization off")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=_bench_env)
+
+
+def _bench_env(args: argparse.Namespace) -> int:
+    from quietpaw.sim.go2 import SimConfig
+    from quietpaw.task.bench import bench_env
+    from quietpaw.task.config import EnvConfig
+
+    cfg = EnvConfig(terrain=args.terrain, sim=SimConfig(scene=args.scene))
+    cfg.randomization.enabled = not args.no_randomization
+    r = bench_env(cfg, args.num_envs, args.steps, args.threads)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        print(f"{r['num_envs']} envs, {r['scene']}/{r['terrain']}, {r['threads']} threads: "
+              f"task {r['env_steps_per_s']:,.0f} steps/s, bare physics {r['raw_steps_per_s']:,.0f} steps/s, "
+              f"ratio {r['ratio']:.3f}")
+    return 0

@@ -1,0 +1,200 @@
+"""The Unitree Go2 model of the paper's set-up (Sec. IV-A hardware): loading and MjSpec edits.
+
+Loads `unitree_go2` from MuJoCo Menagerie (through `mujoco-menagerie`) and edits it into
+the robot QuietPaw trains and evaluates:
+
+- joint-space PD position actuators, Kp = 25 N m/rad, Kd = 0.6 N m s/rad (the paper's
+  hardware gains), torque limits of the real motors (hip/thigh 23.7 N m, calf 45.43 N m,
+  as in the full model), one actuator per joint in the canonical order below;
+- physics step 0.005 s;
+- a foot site per calf (the full model lacks them) and per foot: a `contact` sensor
+  (contact found + net force), a `framelinvel` and a `framepos` sensor on the foot site;
+- the chosen terrain.
+
+Canonical joint order (actions, joint observations, exported policies): legs FL, FR, RL,
+RR, each hip, thigh, calf -- the qpos order of both Menagerie models. The full model's
+actuators and the real robot's motors are ordered FR, FL, RR, RL; everything here maps
+by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from quietpaw.config import ConfigError
+from quietpaw.sim import terrain as terrain_mod
+
+FEET = ("FL", "FR", "RL", "RR")
+JOINT_PARTS = ("hip", "thigh", "calf")
+JOINT_NAMES = tuple(f"{leg}_{part}_joint" for leg in FEET for part in JOINT_PARTS)
+SCENES = {"mjx": "scene_mjx", "full": "scene"}
+# Bodies whose contact with anything ends an episode (a fall or a kneel).
+TOUCH_BODIES = ("base",) + tuple(f"{leg}_{part}" for leg in FEET for part in ("hip", "thigh"))
+
+# Real Go2 motor torque limits (N m), from the full Menagerie model's motor ctrlrange.
+TORQUE_LIMITS = {"hip": 23.7, "thigh": 23.7, "calf": 45.43}
+# Foot sphere centre relative to the calf body (m), as in both Menagerie models.
+FOOT_OFFSET = (-0.002, 0.0, -0.213)
+
+# Default standing pose (rad), canonical order. Measured (4 s settle, dt 0.005, Kp 25 /
+# Kd 0.6): the Menagerie `home` pose (0, 0.9, -1.8) sags to a 0.20 m trunk height; this
+# pose (hips +-0.1 outward, thighs 0.8 front / 1.0 rear, calves -1.5) stands at 0.25 m on
+# scene_mjx and 0.27 m on the full scene, upright, PD sag <= 0.25 rad. See docs/environment.md.
+DEFAULT_JOINT_POS = np.array(
+    [0.1, 0.8, -1.5,  # FL
+     -0.1, 0.8, -1.5,  # FR
+     0.1, 1.0, -1.5,  # RL
+     -0.1, 1.0, -1.5],  # RR
+    dtype=np.float64,
+)
+
+
+@dataclass
+class SimConfig:
+    """Physics and actuation.
+
+    scene: "mjx" (scene_mjx.xml: sphere collisions, pyramidal cone, training default) or
+        "full" (scene.xml: mesh-shaped primitives, elliptic cone, higher fidelity).
+    timestep_s: physics step (s).
+    decimation: physics steps per policy step (policy rate = 1 / (timestep_s * decimation)).
+    kp: PD stiffness (N m / rad). kd: PD damping (N m s / rad).
+    solver_iterations / ls_iterations: constraint solver iterations; 0 keeps the scene's own.
+    """
+
+    scene: str = "mjx"
+    timestep_s: float = 0.005
+    decimation: int = 4
+    kp: float = 25.0
+    kd: float = 0.6
+    solver_iterations: int = 0
+    ls_iterations: int = 0
+
+    def __post_init__(self) -> None:
+        if self.scene not in SCENES:
+            raise ConfigError(f"sim.scene: unknown scene {self.scene!r}; expected one of {list(SCENES)}")
+        if not (0 < self.timestep_s <= 0.02):
+            raise ConfigError(f"sim.timestep_s must be in (0, 0.02] s, got {self.timestep_s}")
+        if self.decimation < 1:
+            raise ConfigError(f"sim.decimation must be >= 1, got {self.decimation}")
+        if self.kp <= 0 or self.kd < 0:
+            raise ConfigError(f"sim: need kp > 0 and kd >= 0, got kp={self.kp}, kd={self.kd}")
+
+
+def load_spec(scene: str) -> mujoco.MjSpec:
+    """The unedited Menagerie Go2 scene as an MjSpec ("mjx" or "full")."""
+    import mujoco_menagerie
+
+    if scene not in SCENES:
+        raise ConfigError(f"unknown scene {scene!r}; expected one of {list(SCENES)}")
+    return mujoco_menagerie.get("unitree_go2").spec(SCENES[scene])
+
+
+def build_spec(sim: SimConfig, terrain: str = "flat",
+               rough: terrain_mod.TerrainConfig | None = None) -> mujoco.MjSpec:
+    """The edited Go2 scene: PD actuators, foot sensors, timestep, terrain."""
+    spec = load_spec(sim.scene)
+    spec.option.timestep = sim.timestep_s
+    if sim.solver_iterations:
+        spec.option.iterations = sim.solver_iterations
+    if sim.ls_iterations:
+        spec.option.ls_iterations = sim.ls_iterations
+
+    for act in list(spec.actuators):
+        spec.delete(act)
+    # The scene's own sensors (joint, IMU) are not used: state is read from qpos/qvel.
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
+    for name in JOINT_NAMES:
+        part = name.split("_")[1]
+        joint = spec.joint(name)
+        lo, hi = joint.range
+        act = spec.add_actuator(name=name.removesuffix("_joint"), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=sim.kp, kv=sim.kd)
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [lo, hi]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-TORQUE_LIMITS[part], TORQUE_LIMITS[part]]
+
+    for leg in FEET:
+        site_name = f"{leg}_foot"
+        if spec.site(site_name) is None:
+            spec.body(f"{leg}_calf").add_site(name=site_name, pos=list(FOOT_OFFSET))
+        spec.add_sensor(
+            name=f"{leg}_contact",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=leg,
+            # data = found | force, reduce = net force, one slot
+            intprm=[1 | 2, 3, 1],
+        )
+        spec.add_sensor(name=f"{leg}_vel", type=mujoco.mjtSensor.mjSENS_FRAMELINVEL,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site_name)
+        spec.add_sensor(name=f"{leg}_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site_name)
+
+    # Trunk, hip and thigh contacts end an episode: one `found` contact sensor per body.
+    for body in TOUCH_BODIES:
+        spec.add_sensor(
+            name=f"{body}_touch",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            objname=body,
+            intprm=[1, 0, 1],
+        )
+
+    terrain_mod.apply(spec, terrain, rough or terrain_mod.TerrainConfig())
+    return spec
+
+
+@dataclass(frozen=True)
+class ModelIndex:
+    """Addresses in a compiled model, found by name (never by position)."""
+
+    joint_qpos: np.ndarray  # (12,) qpos address of each canonical joint
+    joint_qvel: np.ndarray  # (12,) qvel address of each canonical joint
+    actuator: np.ndarray  # (12,) actuator id driving each canonical joint
+    contact: np.ndarray  # (4, 4) sensordata slice per foot: found, fx, fy, fz
+    foot_vel: np.ndarray  # (4, 3) sensordata addresses of each foot's world velocity
+    foot_pos: np.ndarray  # (4, 3) sensordata addresses of each foot's world position
+    foot_geom: np.ndarray  # (4,) foot geom ids
+    touch: np.ndarray  # (len(TOUCH_BODIES),) sensordata address of each body's contact `found`
+    base_body: int
+    floor_geom: int
+    mass: float  # total mass (kg)
+
+    @staticmethod
+    def of(model: mujoco.MjModel) -> "ModelIndex":
+        def sensor_adr(name: str, dim: int) -> np.ndarray:
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            if sid < 0:
+                raise ValueError(f"model has no sensor {name!r}")
+            adr = model.sensor_adr[sid]
+            return np.arange(adr, adr + dim)
+
+        def obj_id(kind: mujoco.mjtObj, name: str) -> int:
+            i = mujoco.mj_name2id(model, kind, name)
+            if i < 0:
+                raise ValueError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} {name!r}")
+            return i
+
+        joints = [obj_id(mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
+        acts = [obj_id(mujoco.mjtObj.mjOBJ_ACTUATOR, n.removesuffix("_joint")) for n in JOINT_NAMES]
+        feet = [obj_id(mujoco.mjtObj.mjOBJ_GEOM, leg) for leg in FEET]
+        floor = obj_id(mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        base = obj_id(mujoco.mjtObj.mjOBJ_BODY, "base")
+        return ModelIndex(
+            joint_qpos=model.jnt_qposadr[joints].copy(),
+            joint_qvel=model.jnt_dofadr[joints].copy(),
+            actuator=np.array(acts),
+            contact=np.stack([sensor_adr(f"{leg}_contact", 4) for leg in FEET]),
+            foot_vel=np.stack([sensor_adr(f"{leg}_vel", 3) for leg in FEET]),
+            foot_pos=np.stack([sensor_adr(f"{leg}_pos", 3) for leg in FEET]),
+            foot_geom=np.array(feet),
+            touch=np.concatenate([sensor_adr(f"{b}_touch", 1) for b in TOUCH_BODIES]),
+            base_body=base,
+            floor_geom=floor,
+            mass=float(model.body_mass.sum()),
+        )

@@ -1,0 +1,152 @@
+"""MuJoCo CPU engine for the paper's simulated set-up (Sec. IV-A): all environments in one
+`mujoco.batch.Batch`, stepped on every core, per-substep foot sensors recorded.
+
+One `Batch.rollout(decimation, control=..., record=("sensordata",))` call advances every
+environment by one policy step with the joint targets given per substep (which is how
+action latency is applied) and returns the foot contact, velocity and position sensors of
+every substep. The state is read and written through live `bind` views.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjb
+
+from quietpaw.sim import go2, terrain as terrain_mod
+from quietpaw.sim.engine import State, Substeps
+
+
+class MujocoBatchEngine:
+    """N Go2 simulations in one multi-threaded MuJoCo batch."""
+
+    def __init__(self, sim: go2.SimConfig, num_envs: int, terrain: str = "flat",
+                 rough: terrain_mod.TerrainConfig | None = None, num_threads: int | None = None):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.sim_cfg = sim
+        rough = rough or terrain_mod.TerrainConfig()
+        self.model = go2.build_spec(sim, terrain, rough).compile()
+        self.index = go2.ModelIndex.of(self.model)
+        self.num_envs = num_envs
+        self.decimation = sim.decimation
+        self.physics_dt = sim.timestep_s
+        self.mass = self.index.mass
+        self.nominal_friction = float(self.model.geom_friction[self.index.foot_geom[0], 0])
+        self.joint_range = np.array([self.model.joint(n).range for n in go2.JOINT_NAMES])
+        self.heightmap = terrain_mod.HeightMap(terrain, rough)
+        self.batch = mjb.Batch(self.model, num_envs, nthread=num_threads or 0, persistent=True)
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._ctrl = self.batch.bind("ctrl")
+        ix = self.index
+        self._jq, self._jv, self._act = ix.joint_qpos, ix.joint_qvel, ix.actuator
+        self._control = np.zeros((num_envs, self.decimation, self.model.nu))
+        self._targets = np.tile(go2.DEFAULT_JOINT_POS, (num_envs, 1))
+        self._record_out = None
+        self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+        # Nominal per-actuator PD parameters, scaled per environment by randomize().
+        self._gain0 = self.model.actuator_gainprm[:, 0].copy()
+        self._bias0 = self.model.actuator_biasprm[:, :3].copy()
+        self._force0 = self.model.actuator_forcerange.copy()
+        self.batch.reset(keyframe=-1)
+
+    # -- state -------------------------------------------------------------------------
+    def state(self) -> State:
+        q, v = self._qpos, self._qvel
+        return State(q[:, 0:3].copy(), q[:, 3:7].copy(), v[:, 0:3].copy(), v[:, 3:6].copy(),
+                     q[:, self._jq], v[:, self._jv])
+
+    def set_state(self, ids: np.ndarray, state: State) -> None:
+        ids = np.asarray(ids)
+        if ids.size == 0:
+            return
+        q = np.zeros((ids.size, self.model.nq))
+        v = np.zeros((ids.size, self.model.nv))
+        q[:, 0:3], q[:, 3:7], q[:, self._jq] = state.base_pos, state.base_quat, state.joint_pos
+        v[:, 0:3], v[:, 3:6], v[:, self._jv] = state.base_lin_vel, state.base_ang_vel, state.joint_vel
+        self.batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+        self._qpos[ids] = q
+        self._qvel[ids] = v
+        self._targets[ids] = state.joint_pos
+        self._ctrl[ids[:, None], self._act] = state.joint_pos
+        self.batch.forward(ids)
+
+    def push(self, ids: np.ndarray, delta_lin_vel: np.ndarray) -> None:
+        self._qvel[ids, 0:3] += delta_lin_vel
+
+    # -- stepping ----------------------------------------------------------------------
+    def step(self, targets: np.ndarray, latency: np.ndarray | None = None) -> Substeps:
+        if latency is not None and latency.any():
+            # per-substep targets: the first latency[i] substeps keep the previous ones
+            c = self._control
+            late = np.arange(self.decimation)[None, :, None] < latency[:, None, None]  # (N, S, 1)
+            c[:, :, self._act] = np.where(late, self._targets[:, None, :], targets[:, None, :])
+            control = c
+        else:
+            self._ctrl[:, self._act] = targets
+            control = None
+        self._targets = np.array(targets, dtype=np.float64)
+        out = self.batch.rollout(self.decimation, control=control, control_spec=self._ctrl_spec,
+                                 record=("sensordata",), out=self._record_out)
+        self._record_out = out
+        sd = out["sensordata"]  # (N, S, nsensordata)
+        ix = self.index
+        cs = sd[:, :, ix.contact]  # (N, S, 4, 4): found, fx, fy, fz
+        status = np.asarray(self.batch.status)
+        q = self._qpos
+        diverged = (status != 0) | ~np.isfinite(q).all(axis=1) | ~np.isfinite(self._qvel).all(axis=1)
+        return Substeps(
+            contact=cs[..., 0] > 0,
+            contact_force=np.sqrt(np.einsum("nski,nski->nsk", cs[..., 1:], cs[..., 1:])),
+            foot_vel=sd[:, :, ix.foot_vel],
+            foot_pos=sd[:, :, ix.foot_pos],
+            body_touch=(sd[:, :, ix.touch] > 0).any(axis=1),
+            diverged=diverged,
+        )
+
+    def ground_height(self, xy: np.ndarray) -> np.ndarray:
+        return self.heightmap(xy)
+
+    # -- domain randomization ----------------------------------------------------------
+    def randomize(self, ids: np.ndarray, params: dict[str, np.ndarray]) -> None:
+        """Per-environment physics for environments `ids` (k,). Keys (each (k,) or (k, 3)):
+
+        friction: sliding friction of the feet (they take precedence over the ground).
+        restitution: in [0, 1), mapped to the feet's contact damping ratio 1 - restitution
+            (MuJoCo contacts are soft; a lower damping ratio bounces more).
+        payload: mass added to the trunk (kg).  gravity: (k, 3) gravity vector (m/s^2).
+        motor_strength, kp_factor, kd_factor: multiply the PD torque, Kp and Kd.
+        """
+        ids = np.asarray(ids)
+        if ids.size == 0:
+            return
+        b, ix = self.batch, self.index
+        need_const = False
+        if "friction" in params:
+            fr = b.expand("geom_friction")
+            fr[ids[:, None], ix.foot_geom, 0] = params["friction"][:, None]
+        if "restitution" in params:
+            sr = b.expand("geom_solref")
+            sr[ids[:, None], ix.foot_geom, 1] = np.clip(1.0 - params["restitution"], 0.05, 1.0)[:, None]
+        if "payload" in params:
+            mass = b.expand("body_mass")
+            mass[ids, ix.base_body] = self.model.body_mass[ix.base_body] + params["payload"]
+            need_const = True
+        if "gravity" in params:
+            b.expand("opt.gravity")[ids] = params["gravity"]
+        if {"motor_strength", "kp_factor", "kd_factor"} & params.keys():
+            k = ids.size
+            strength = params.get("motor_strength", np.ones(k))[:, None]
+            kp = params.get("kp_factor", np.ones(k))[:, None] * strength
+            kd = params.get("kd_factor", np.ones(k))[:, None] * strength
+            b.expand("actuator_gainprm")[ids, :, 0] = self._gain0[None] * kp
+            bias = b.expand("actuator_biasprm")
+            bias[ids, :, 1] = self._bias0[None, :, 1] * kp
+            bias[ids, :, 2] = self._bias0[None, :, 2] * kd
+            b.expand("actuator_forcerange")[ids] = self._force0[None] * strength[:, :, None]
+        if need_const:
+            b.set_const(ids)
+
+    def close(self) -> None:
+        self.batch = None

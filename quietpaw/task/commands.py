@@ -1,0 +1,91 @@
+"""Velocity and gait commands (paper Sec. IV-A: velocity tracking with gait commands, as in
+the framework it builds on; evaluation sweeps vx over 0.5 to 2.25 m/s, Sec. IV-B).
+
+The command vector, in this order (units): vx, vy (m/s, body frame), yaw_rate (rad/s),
+gait_frequency (Hz), gait_phase, gait_offset, gait_bound (cycles, see `gait`),
+stance_duration (fraction of the cycle), swing_height (m, foot apex above ground),
+body_height (m, offset from the nominal trunk height).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quietpaw.config import ConfigError
+from quietpaw.task.gait import GAITS
+
+COMMAND_NAMES = ("vx", "vy", "yaw_rate", "gait_frequency", "gait_phase", "gait_offset", "gait_bound",
+                 "stance_duration", "swing_height", "body_height")
+VX, VY, YAW, FREQ, PHASE, OFFSET, BOUND, DURATION, SWING, HEIGHT = range(len(COMMAND_NAMES))
+
+
+@dataclass
+class CommandConfig:
+    """Command sampling. Each range is (low, high), sampled uniformly per environment.
+
+    vx, vy (m/s), yaw_rate (rad/s): velocity command ranges.
+    gait_frequency (Hz), swing_height (m), body_height (m offset), stance_duration (fraction).
+    gaits: gaits sampled uniformly per resample (names from `gait.GAITS`). Default trot
+        only: the noise trade-off is studied on one gait, and it learns fastest on a CPU.
+    resample_s: seconds between command resamples (paper framework: 10 s).
+    stand_fraction: fraction of resamples that command zero velocity.
+    """
+
+    vx: tuple[float, float] = (-0.5, 2.25)
+    vy: tuple[float, float] = (-0.4, 0.4)
+    yaw_rate: tuple[float, float] = (-1.0, 1.0)
+    gait_frequency: tuple[float, float] = (2.0, 4.0)
+    stance_duration: tuple[float, float] = (0.5, 0.5)
+    swing_height: tuple[float, float] = (0.06, 0.12)
+    body_height: tuple[float, float] = (0.0, 0.0)
+    gaits: tuple[str, ...] = ("trot",)
+    resample_s: float = 10.0
+    stand_fraction: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("vx", "vy", "yaw_rate", "gait_frequency", "stance_duration", "swing_height", "body_height"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigError(f"commands.{name}: low {lo} exceeds high {hi}")
+        if self.gait_frequency[0] <= 0:
+            raise ConfigError(f"commands.gait_frequency must be > 0 Hz, got {self.gait_frequency}")
+        if not (0 < self.stance_duration[0] and self.stance_duration[1] < 1):
+            raise ConfigError(f"commands.stance_duration must lie in (0, 1), got {self.stance_duration}")
+        unknown = [g for g in self.gaits if g not in GAITS]
+        if unknown or not self.gaits:
+            raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; expected some of {list(GAITS)}")
+        if self.resample_s <= 0:
+            raise ConfigError(f"commands.resample_s must be > 0 s, got {self.resample_s}")
+
+
+class CommandSampler:
+    """Draws command vectors (k, len(COMMAND_NAMES)) for environments being (re)sampled."""
+
+    def __init__(self, cfg: CommandConfig, rng: np.random.Generator):
+        self.cfg, self.rng = cfg, rng
+        self.gait_table = np.array([GAITS[g] for g in cfg.gaits])
+
+    def sample(self, k: int) -> np.ndarray:
+        c, u = self.cfg, self.rng.uniform
+        cmd = np.empty((k, len(COMMAND_NAMES)))
+        for col, rng in ((VX, c.vx), (VY, c.vy), (YAW, c.yaw_rate), (FREQ, c.gait_frequency),
+                         (DURATION, c.stance_duration), (SWING, c.swing_height), (HEIGHT, c.body_height)):
+            cmd[:, col] = u(rng[0], rng[1], size=k)
+        cmd[:, PHASE:BOUND + 1] = self.gait_table[self.rng.integers(len(self.gait_table), size=k)]
+        stand = self.rng.uniform(size=k) < c.stand_fraction
+        cmd[stand, VX:YAW + 1] = 0.0
+        return cmd
+
+    def fixed(self, k: int, vx: float, vy: float = 0.0, yaw_rate: float = 0.0) -> np.ndarray:
+        """Evaluation commands: the given velocity, the gait at the middle of its ranges."""
+        c = self.cfg
+        cmd = np.empty((k, len(COMMAND_NAMES)))
+        cmd[:, VX], cmd[:, VY], cmd[:, YAW] = vx, vy, yaw_rate
+        cmd[:, FREQ] = np.mean(c.gait_frequency)
+        cmd[:, PHASE:BOUND + 1] = self.gait_table[0]
+        cmd[:, DURATION] = np.mean(c.stance_duration)
+        cmd[:, SWING] = np.mean(c.swing_height)
+        cmd[:, HEIGHT] = np.mean(c.body_height)
+        return cmd

@@ -1,0 +1,65 @@
+"""Observations of the actor and the privileged critic (paper Sec. IV-A; SPEC Sec. 3).
+
+Observations are raw SI quantities; the learner's running normalizer scales them, so an
+exported policy takes exactly what a robot measures. Actor terms, in order:
+projected_gravity (3), base_ang_vel (3, rad/s, body), command (10, `COMMAND_NAMES`),
+joint_pos (12, rad, q - default), joint_vel (12, rad/s), last_action (12, raw network
+output), gait_clock (4, sin 2 pi phase_i). The critic adds base_lin_vel (3, m/s, body),
+foot_force (4, N), friction (1), payload (1, kg) and base_height (1, m above ground).
+Epsilon is appended by the learner's conditioning, not here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quietpaw.config import ConfigError
+from quietpaw.task.commands import COMMAND_NAMES
+
+ACTOR_TERMS = (("projected_gravity", 3), ("base_ang_vel", 3), ("command", len(COMMAND_NAMES)),
+               ("joint_pos", 12), ("joint_vel", 12), ("last_action", 12), ("gait_clock", 4))
+PRIVILEGED_TERMS = (("base_lin_vel", 3), ("foot_force", 4), ("friction", 1), ("payload", 1), ("base_height", 1))
+
+
+@dataclass
+class ObservationConfig:
+    """Observation noise (uniform, +- the value, in the term's units), training only.
+
+    Set `noise` False to switch it off (evaluation always does).
+    """
+
+    noise: bool = True
+    projected_gravity: float = 0.05
+    base_ang_vel: float = 0.2
+    joint_pos: float = 0.01
+    joint_vel: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("projected_gravity", "base_ang_vel", "joint_pos", "joint_vel"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"observation.{name} noise must be >= 0, got {getattr(self, name)}")
+
+
+def layout_slices(terms) -> dict[str, slice]:
+    """Name -> slice of each term in the concatenated vector."""
+    out, start = {}, 0
+    for name, size in terms:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def build(terms, values: dict[str, np.ndarray], noise: dict[str, float] | None = None,
+          rng: np.random.Generator | None = None) -> np.ndarray:
+    """Concatenate `values` in the order of `terms`, adding uniform noise where given."""
+    parts = []
+    for name, size in terms:
+        v = values[name]
+        if v.ndim == 1:
+            v = v[:, None]
+        if noise and noise.get(name):
+            v = v + rng.uniform(-noise[name], noise[name], size=v.shape)
+        parts.append(v)
+    return np.concatenate(parts, axis=1)

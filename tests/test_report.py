@@ -1,0 +1,208 @@
+"""`quietpaw report`: Tables I/II and figures from a synthetic eval.csv with known numbers."""
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from quietpaw.cli import report as report_cli
+from quietpaw.evaluate.pareto import hypervolume, normalize, pareto_front, sparsity_std
+from quietpaw.evaluate.report import write_report
+
+EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)
+SPEEDS = (0.5, 1.0)
+SEEDS = (0, 1)
+TERRAINS = ("flat", "rough")
+COLUMNS = (
+    "run method seed terrain epsilon cost_weight vx episodes cost cost_std violation "
+    "tracking_error tracking_error_std fall_rate impact_speed_sq impact_force_top10 db_proxy"
+).split()
+NAN = float("nan")
+# Conditioned methods: cost = eps + offset (clipped to [0, 1]), tracking = base + slope*eps + 0.02*seed.
+CONDITIONED = {"cncp": (0.05, 0.20, -0.10), "conc": (0.10, 0.30, -0.05), "rc": (0.20, 0.40, -0.02)}
+MORL_COSTS = [0.95 - 0.1 * k for k in range(8)]  # run k has the k-th smallest cost weight
+
+
+def row(run, method, seed, terrain, eps, weight, vx, cost, tracking):
+    violation = max(0.0, cost - eps) if not math.isnan(eps) else NAN
+    return {
+        "run": run, "method": method, "seed": seed, "terrain": terrain, "epsilon": eps,
+        "cost_weight": weight, "vx": vx, "episodes": 4, "cost": cost, "cost_std": 0.01,
+        "violation": violation, "tracking_error": tracking + 0.1 * (terrain == "rough"),
+        "tracking_error_std": 0.01, "fall_rate": 0.0, "impact_speed_sq": 2.0 * cost + 0.1 * vx,
+        "impact_force_top10": 300.0 * cost + 50.0, "db_proxy": NAN,
+    }
+
+
+def synthetic_rows(morl_runs=8):
+    rows = []
+    for seed in SEEDS:
+        for terrain in TERRAINS:
+            for vx in SPEEDS:
+                for method, (offset, base, slope) in CONDITIONED.items():
+                    for eps in EPSILONS:
+                        cost = min(1.0, eps + offset)
+                        rows.append(row(f"{method}_s{seed}", method, seed, terrain, eps, NAN, vx, cost,
+                                        base + slope * eps + 0.02 * seed + 0.1 * vx))
+                for eps in EPSILONS:
+                    rows.append(row(f"saferl_e{eps}_s{seed}", "saferl", seed, terrain, eps, NAN, vx,
+                                    max(0.0, eps - 0.05) + 0.01 * (seed + 1), 0.9))
+                for k in range(morl_runs):
+                    rows.append(row(f"morl_w{k}_s{seed}", "morl", seed, terrain, NAN, 0.5 * (k + 1), vx,
+                                    MORL_COSTS[k], 0.5))
+                rows.append(row(f"ppo_s{seed}", "ppo", seed, terrain, NAN, NAN, vx, 0.9, 0.25))
+    return rows
+
+
+def write_csv(folder: Path, rows, columns=COLUMNS) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "eval.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    return folder
+
+
+def table_rows(text: str, heading: str) -> list[list[str]]:
+    """Cells of the first markdown table after `heading`."""
+    section = text.split(heading, 1)[1]
+    lines = [ln for ln in section.split("\n\n", 2)[1].splitlines() if ln.startswith("|")]
+    return [[c.strip() for c in ln.strip("|").split("|")] for ln in lines[2:]]
+
+
+def table1_cells(text: str) -> dict[tuple[str, str], list[str]]:
+    """{(block, method display name): [even cell, rough cell]} of Table I."""
+    cells, block = {}, None
+    for cells_row in table_rows(text, "## Table I"):
+        if cells_row[0].startswith("*"):
+            block = cells_row[0].strip("*")
+        else:
+            cells[(block, cells_row[0])] = cells_row[1:]
+    return cells
+
+
+def stat_text(per_seed) -> str:
+    return f"{np.mean(per_seed):.3f} ± {np.std(per_seed):.3f}"
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    base = tmp_path_factory.mktemp("report")
+    rows = synthetic_rows()
+    # two evaluation folders, pooled by the report
+    dirs = [write_csv(base / "eval_a", [r for r in rows if r["seed"] == 0]),
+            write_csv(base / "eval_b", [r for r in rows if r["seed"] == 1])]
+    path = write_report(dirs, base / "out", ref=(1.0, 1.5))
+    return path, path.read_text(), rows
+
+
+VIOLATION, TRACKING = "Avg normalized cost violation ↓", "Avg tracking error (m/s) ↓"
+
+
+def test_table1_cells_are_seed_means_with_the_lowest_in_bold(report):
+    _, text, rows = report
+    cells = table1_cells(text)
+    saferl = [np.mean([r["violation"] for r in rows if r["method"] == "saferl" and r["seed"] == s
+                       and r["terrain"] == "flat"]) for s in SEEDS]
+    assert cells[(VIOLATION, "Oracle SafeRL")][0] == f"**{stat_text(saferl)}**"
+    cncp = [np.mean([r["tracking_error"] for r in rows if r["method"] == "cncp" and r["seed"] == s
+                     and r["terrain"] == "rough"]) for s in SEEDS]
+    assert cells[(TRACKING, "CNCP")][1] == f"**{stat_text(cncp)}**"
+    assert not cells[(VIOLATION, "CONC")][0].startswith("**")
+    assert cells[(TRACKING, "PPO (unconstrained)")][0] == "0.250 ± 0.000"
+
+
+def test_table1_morl_violation_uses_descending_epsilon_matching(report):
+    cells = table1_cells(report[1])
+    # weights ascending -> eps 1.0, 0.8, ..., 0; violations 0, .05, .15, .25 x5 -> 1.45 / 8
+    assert cells[(VIOLATION, "Oracle MORL")] == ["0.181 ± 0.000", "0.181 ± 0.000"]
+
+
+def test_table1_shows_dash_without_data(report):
+    cells = table1_cells(report[1])
+    assert cells[(VIOLATION, "PPO (unconstrained)")] == ["—", "—"]
+
+
+def test_morl_without_one_run_per_epsilon_shows_dash(tmp_path):
+    folder = write_csv(tmp_path / "eval", synthetic_rows(morl_runs=7))
+    cells = table1_cells(write_report([folder], tmp_path / "out").read_text())
+    assert cells[(VIOLATION, "Oracle MORL")] == ["—", "—"]
+    assert cells[(TRACKING, "Oracle MORL")] == ["0.500 ± 0.000", "0.600 ± 0.000"]
+
+
+def expected_front_metric(rows, method, terrain, vx, seed, ref=(1.0, 1.5)):
+    points = np.array([(r["cost"], r["tracking_error"]) for r in rows if r["method"] == method
+                       and r["terrain"] == terrain and r["vx"] == vx and r["seed"] == seed])
+    front = pareto_front(normalize(points, (0, 0), ref))
+    return 100 * hypervolume(front, (1, 1)), 100 * sparsity_std(front)
+
+
+def test_table2_hypervolume_per_speed_and_average_with_best_in_bold(report):
+    _, text, rows = report
+    table = {r[0]: r[1:] for r in table_rows(text, "### Even terrain")}
+    assert set(table) == {"0.5", "1", "Avg."}
+    hv = {(m, vx, s): expected_front_metric(rows, m, "flat", vx, s)[0]
+          for m in CONDITIONED for vx in SPEEDS for s in SEEDS}
+    cncp_05 = [hv[("cncp", 0.5, s)] for s in SEEDS]
+    assert table["0.5"][0] == f"**{stat_text(cncp_05)}**"  # CNCP has the largest hypervolume
+    assert table["0.5"][1] == stat_text([hv[("conc", 0.5, s)] for s in SEEDS])
+    avg_conc = [np.mean([hv[("conc", vx, s)] for vx in SPEEDS]) for s in SEEDS]
+    assert table["Avg."][1] == stat_text(avg_conc)
+    sparsity = [expected_front_metric(rows, "rc", "flat", 1.0, s)[1] for s in SEEDS]
+    assert stat_text(sparsity) in table["1"][5]  # columns: HV x3, sparsity-std x3, PGMORL x3
+
+
+def test_report_states_reference_point_and_normalization(report):
+    text = report[1]
+    assert "×10⁻²" in text
+    assert text.count("Reference point (normalized cost, tracking error) = (1, 1.5 m/s)") == 2
+    assert "tracking error / 1.5 m/s" in text
+
+
+def test_figures_are_linked_and_decode(report):
+    path, text, _ = report
+    names = {"pareto_flat.png", "pareto_rough.png", "epsilon_curves_flat.png",
+             "epsilon_curves_rough.png", "cost_vs_impacts.png"}
+    for name in names:
+        assert f"]({name})" in text
+        image = matplotlib.image.imread(path.parent / name)
+        assert image.shape[0] > 100 and image.shape[1] > 100
+    assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]  # no temp files left
+
+
+def test_missing_csv_and_missing_columns_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"nowhere: no eval\.csv"):
+        write_report([tmp_path / "nowhere"], tmp_path / "out")
+    folder = write_csv(tmp_path / "partial", synthetic_rows()[:3],
+                       [c for c in COLUMNS if c not in ("tracking_error", "vx")])
+    with pytest.raises(ValueError, match="missing required column.*vx, tracking_error"):
+        write_report([folder], tmp_path / "out")
+
+
+def test_bad_values_are_named(tmp_path):
+    rows = synthetic_rows()[:3]
+    rows[1] = {**rows[1], "method": "sac"}
+    with pytest.raises(ValueError, match=r"eval\.csv:3: method 'sac' is not one of"):
+        write_report([write_csv(tmp_path / "bad", rows)], tmp_path / "out")
+    with pytest.raises(ValueError, match="ref: expected two positive numbers"):
+        write_report([tmp_path / "bad"], tmp_path / "out", ref=(1.0, 0.0))
+
+
+def test_cli_writes_the_report_for_the_terrains_present(tmp_path, capsys):
+    rows = [r for r in synthetic_rows() if r["method"] == "cncp" and r["terrain"] == "rough"]
+    folder = write_csv(tmp_path / "eval", rows)
+    parser = argparse.ArgumentParser()
+    report_cli.register(parser.add_subparsers())
+    args = parser.parse_args(["report", str(folder), "--out", str(tmp_path / "out"), "--ref-tracking", "2"])
+    assert args.func(args) == 0
+    out = tmp_path / "out"
+    text = (out / "report.md").read_text()
+    assert "(1, 2 m/s)" in text and "CONC" not in text
+    assert table1_cells(text)[(TRACKING, "CNCP")][0] == "—"  # no even-terrain rows
+    assert "No conditioned method evaluated here." in text.split("### Even terrain")[1].split("###")[0]
+    assert (out / "pareto_rough.png").is_file() and not (out / "pareto_flat.png").exists()
+    assert str(out / "report.md") in capsys.readouterr().out
