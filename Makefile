@@ -28,8 +28,11 @@ install: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# Placeholder until the trained-policy demo lands: environment throughput and fidelity.
 demo: $(STAMP)
-	$(VENV)/bin/quietpaw demo
+	@echo "quietpaw demo: placeholder (no shipped policy yet): environment benchmark and fidelity check"
+	$(VENV)/bin/quietpaw bench env --num-envs 256 --steps 50
+	$(PY) benchmarks/fidelity.py --solver
 
 bench: $(STAMP)
 	$(VENV)/bin/quietpaw bench env --num-envs 1024 --steps 200

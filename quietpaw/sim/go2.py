@@ -31,6 +31,11 @@ FEET = ("FL", "FR", "RL", "RR")
 JOINT_PARTS = ("hip", "thigh", "calf")
 JOINT_NAMES = tuple(f"{leg}_{part}_joint" for leg in FEET for part in JOINT_PARTS)
 SCENES = {"mjx": "scene_mjx", "full": "scene"}
+# Solver iterations (iterations, ls_iterations) per scene; 0 keeps the file's own. On
+# scene_mjx the file's single iteration gives contact-force spikes of thousands of newtons
+# at impacts; 3 / 5 brings the top-10 % contact forces within 20 % of the full model for
+# 16 % less speed (benchmarks/fidelity.py, docs/benchmarks.md).
+SCENE_SOLVER = {"mjx": (3, 5), "full": (0, 0)}
 # Bodies whose contact with anything ends an episode (a fall or a kneel).
 TOUCH_BODIES = ("base",) + tuple(f"{leg}_{part}" for leg in FEET for part in ("hip", "thigh"))
 
@@ -61,7 +66,8 @@ class SimConfig:
     timestep_s: physics step (s).
     decimation: physics steps per policy step (policy rate = 1 / (timestep_s * decimation)).
     kp: PD stiffness (N m / rad). kd: PD damping (N m s / rad).
-    solver_iterations / ls_iterations: constraint solver iterations; 0 keeps the scene's own.
+    solver_iterations / ls_iterations: constraint solver iterations; 0 takes the scene's
+        QuietPaw default (`SCENE_SOLVER`).
     """
 
     scene: str = "mjx"
@@ -97,10 +103,12 @@ def build_spec(sim: SimConfig, terrain: str = "flat",
     """The edited Go2 scene: PD actuators, foot sensors, timestep, terrain."""
     spec = load_spec(sim.scene)
     spec.option.timestep = sim.timestep_s
-    if sim.solver_iterations:
-        spec.option.iterations = sim.solver_iterations
-    if sim.ls_iterations:
-        spec.option.ls_iterations = sim.ls_iterations
+    iterations = sim.solver_iterations or SCENE_SOLVER[sim.scene][0]
+    ls_iterations = sim.ls_iterations or SCENE_SOLVER[sim.scene][1]
+    if iterations:
+        spec.option.iterations = iterations
+    if ls_iterations:
+        spec.option.ls_iterations = ls_iterations
 
     for act in list(spec.actuators):
         spec.delete(act)

@@ -50,6 +50,7 @@ class MujocoBatchEngine:
         self._bias0 = self.model.actuator_biasprm[:, :3].copy()
         self._force0 = self.model.actuator_forcerange.copy()
         self.batch.reset(keyframe=-1)
+        self._warnings = np.zeros(num_envs, dtype=np.int64)
 
     # -- state -------------------------------------------------------------------------
     def state(self) -> State:
@@ -66,6 +67,7 @@ class MujocoBatchEngine:
         q[:, 0:3], q[:, 3:7], q[:, self._jq] = state.base_pos, state.base_quat, state.joint_pos
         v[:, 0:3], v[:, 3:6], v[:, self._jv] = state.base_lin_vel, state.base_ang_vel, state.joint_vel
         self.batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+        self._warnings[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
         self._qpos[ids] = q
         self._qvel[ids] = v
         self._targets[ids] = state.joint_pos
@@ -93,9 +95,12 @@ class MujocoBatchEngine:
         sd = out["sensordata"]  # (N, S, nsensordata)
         ix = self.index
         cs = sd[:, :, ix.contact]  # (N, S, 4, 4): found, fx, fy, fz
-        status = np.asarray(self.batch.status)
-        q = self._qpos
-        diverged = (status != 0) | ~np.isfinite(q).all(axis=1) | ~np.isfinite(self._qvel).all(axis=1)
+        # MuJoCo resets a simulation whose state blows up and counts a warning: a rising
+        # warning count, a failed call or a non-finite state all mean divergence.
+        warnings = self.batch.warning[:, :, 0].sum(axis=1)
+        diverged = ((warnings > self._warnings) | (np.asarray(self.batch.status) != 0)
+                    | ~np.isfinite(self._qpos).all(axis=1) | ~np.isfinite(self._qvel).all(axis=1))
+        self._warnings = warnings
         return Substeps(
             contact=cs[..., 0] > 0,
             contact_force=np.sqrt(np.einsum("nski,nski->nsk", cs[..., 1:], cs[..., 1:])),

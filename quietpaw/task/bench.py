@@ -2,7 +2,8 @@
 
 `bench_env` times full task steps (physics, sensors, observations, rewards, noise cost,
 resets) and bare `Batch.step(nstep=decimation)` calls on the same compiled model and the
-same batch, in alternating blocks within one run, so machine noise hits both alike.
+same batch, tracking the same random joint targets, in alternating blocks within one
+run, so machine noise hits both alike.
 """
 
 from __future__ import annotations
@@ -29,13 +30,18 @@ def bench_env(cfg: EnvConfig, num_envs: int, steps: int, num_threads: int | None
     for a in actions[:5]:  # warm-up
         env.step(a)
     batch = env.engine.batch
+    ctrl = batch.bind("ctrl")
+    # the bare physics tracks the same joint targets as the task, written straight to ctrl
+    targets = [env.default_joint_pos + env.action_scale * np.clip(a.numpy(), -cfg.clip_actions, cfg.clip_actions)
+               for a in actions]
     t_env = t_raw = 0.0
     for _ in range(blocks):
         t0 = time.perf_counter()
         for a in actions:
             env.step(a)
         t1 = time.perf_counter()
-        for _ in actions:
+        for q in targets:
+            ctrl[:, env.engine.index.actuator] = q
             batch.step(nstep=cfg.sim.decimation)
         t2 = time.perf_counter()
         t_env += t1 - t0

@@ -27,7 +27,8 @@ class EnvConfig:
     action_scale: joint target = default + action_scale * action (rad per unit action);
         hips use action_scale * hip_scale.  clip_actions: actions clipped to +- this.
     kappa: smoothing width of the desired-contact indicator (phase units).
-    init_height: trunk height above ground at reset (m); the robot drops onto its feet.
+    init_height: trunk height above ground at reset (m). At the default pose the feet
+        touch the ground with the trunk at 0.32 m, so the robot drops about 2 cm onto them.
     max_tilt: episode ends when the trunk's up axis leans more than this from vertical (rad).
     """
 
@@ -37,7 +38,7 @@ class EnvConfig:
     hip_scale: float = 0.5
     clip_actions: float = 10.0
     kappa: float = 0.07
-    init_height: float = 0.30
+    init_height: float = 0.34
     max_tilt: float = 1.0
     sim: SimConfig = field(default_factory=SimConfig)
     rough: TerrainConfig = field(default_factory=TerrainConfig)

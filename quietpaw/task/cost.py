@@ -32,9 +32,9 @@ class CostConfig:
     form: "monotone" (default, rises with force and impact speed) or "literal" (as printed).
     l1, l2: weights of the force and impact-speed terms (paper: 0.5 each).
     sigma_force: sF (N) (paper: 50).  sigma_vel: sv (m^2/s^2) (paper: 0.5).
-    f_max: Fmax (N), not given by the paper. 120 N: a standing Go2 (38 N per foot) costs
-        0.04, an unconstrained trot at 1.5-2 m/s reaches stance forces well above 120 N;
-        the measured numbers behind this choice are in docs/environment.md.
+    f_max: Fmax (N), not given by the paper. 150 N, twice the load of a stance foot in a
+        trot (half the Go2's 149 N weight): the static load costs little (0.05 standing),
+        impact peaks of 200-400 N cost most; measured numbers in docs/environment.md.
     """
 
     form: str = "monotone"
@@ -42,7 +42,7 @@ class CostConfig:
     l2: float = 0.5
     sigma_force: float = 50.0
     sigma_vel: float = 0.5
-    f_max: float = 120.0
+    f_max: float = 150.0
 
     def __post_init__(self) -> None:
         if self.form not in COST_FORMS:

@@ -113,7 +113,8 @@ class Go2Env:
             self.friction, self.payload = static["friction"], static["payload"]
             engine.randomize(np.arange(N), static)
         self.last_substeps: Substeps | None = None
-        self.last_impact_speed: np.ndarray | None = None
+        self.last_impact_speed: np.ndarray | None = None  # (N, S, 4) m/s, for logging and audio
+        self.last_substep_cost: np.ndarray | None = None  # (N, S)
 
     # -- public API --------------------------------------------------------------------
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -152,9 +153,10 @@ class Go2Env:
 
         # -- noise cost, Eq. (1), from every substep ---------------------------------
         v_imp = cost_mod.impact_speed(sub.contact, sub.foot_vel, self.prev_contact, self.prev_foot_vel)
-        cost = cost_mod.substep_cost(cfg.cost, sub.contact_force, sub.contact, v_imp).mean(axis=1)
+        substep_cost = cost_mod.substep_cost(cfg.cost, sub.contact_force, sub.contact, v_imp)
+        cost = substep_cost.mean(axis=1)
         self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
-        self.last_substeps, self.last_impact_speed = sub, v_imp
+        self.last_substeps, self.last_impact_speed, self.last_substep_cost = sub, v_imp, substep_cost
 
         # -- gait clock --------------------------------------------------------------
         self.clock += self.dt * self.commands[:, C.FREQ]

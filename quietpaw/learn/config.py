@@ -1,0 +1,217 @@
+"""Training configuration (paper Sec. III-D, IV-A): PPO, PID Lagrangian, networks, curriculum, presets.
+
+Every value has its unit and default documented here; a run saves its `TrainConfig`
+as `config.json`, and `quietpaw.config.from_dict` reloads it exactly. Invalid values
+raise `ConfigError` naming the field, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from quietpaw.config import ConfigError
+from quietpaw.learn import METHOD_NAMES
+from quietpaw.task.config import EnvConfig
+
+PRESET_NAMES = ("cpu", "paper")
+CPU_HIDDEN = (256, 128, 64)  # MLP widths of the cpu preset: 1.65x the end-to-end samples/s of the paper's
+
+
+def _require(ok: bool, name: str, value: object, expected: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name} = {value!r}: expected {expected}")
+
+
+def _positive_int(name: str, value: int) -> None:
+    _require(isinstance(value, int) and value > 0, name, value, "a positive integer")
+
+
+def _in_range(name: str, value: float, lo: float, hi: float) -> None:
+    _require(math.isfinite(value) and lo <= value <= hi, name, value, f"a number in [{lo}, {hi}]")
+
+
+def _positive(name: str, value: float) -> None:
+    _require(math.isfinite(value) and value > 0, name, value, "a positive number")
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyperparameters; defaults are the reference values of SPEC §2."""
+
+    num_steps: int = 24  # policy steps per environment per iteration (0.48 s of simulated time)
+    num_epochs: int = 5  # passes over the rollout per iteration
+    num_minibatches: int = 4  # minibatches per epoch
+    clip: float = 0.2  # epsilon_clip of the clipped surrogate, eq. (10)
+    gamma: float = 0.99  # discount per policy step (0.02 s)
+    gae_lambda: float = 0.95  # GAE lambda
+    entropy_coef: float = 0.01  # weight of the policy entropy bonus
+    value_coef: float = 1.0  # weight of each critic's MSE loss, eq. (7)
+    max_grad_norm: float = 1.0  # global gradient-norm clip
+    learning_rate: float = 1e-3  # initial Adam step size
+    schedule: Literal["adaptive", "fixed"] = "adaptive"  # adaptive: KL-driven learning rate
+    desired_kl: float = 0.01  # KL target of the adaptive schedule (nats)
+    min_learning_rate: float = 1e-5  # adaptive schedule floor
+    max_learning_rate: float = 1e-2  # adaptive schedule ceiling
+    init_action_std: float = 1.0  # initial std of the Gaussian policy (network-output units)
+    normalize_observations: bool = True  # empirical running mean/std normalizer on obs
+
+    def __post_init__(self) -> None:
+        for name in ("num_steps", "num_epochs", "num_minibatches"):
+            _positive_int(f"ppo.{name}", getattr(self, name))
+        _in_range("ppo.clip", self.clip, 1e-6, 1.0)
+        _in_range("ppo.gamma", self.gamma, 0.0, 1.0)
+        _in_range("ppo.gae_lambda", self.gae_lambda, 0.0, 1.0)
+        _in_range("ppo.entropy_coef", self.entropy_coef, 0.0, math.inf)
+        for name in ("value_coef", "max_grad_norm", "learning_rate", "desired_kl", "init_action_std",
+                     "min_learning_rate", "max_learning_rate"):
+            _positive(f"ppo.{name}", getattr(self, name))
+        _require(self.min_learning_rate <= self.learning_rate <= self.max_learning_rate,
+                 "ppo.learning_rate", self.learning_rate,
+                 f"a value in [min_learning_rate, max_learning_rate] = "
+                 f"[{self.min_learning_rate}, {self.max_learning_rate}]")
+
+
+@dataclass
+class LagrangeConfig:
+    """PID Lagrange multiplier per environment (see `quietpaw.learn.lagrange` for why these values).
+
+    The cost is the per-policy-step noise cost c_t in [0, 1]; J and epsilon are in the same
+    unit (normalized cost, the mean of c_t). Multiplier updates happen once per iteration.
+    """
+
+    kp: float = 1.0  # proportional gain, on the EMA of (J - epsilon)
+    ki: float = 0.05  # integral gain, per iteration
+    kd: float = 0.5  # derivative gain, on the rise of J's EMA over d_delay iterations
+    d_delay: int = 10  # iterations between the two J samples of the derivative term
+    p_ema_alpha: float = 0.9  # EMA weight of the past for the P term's (J - epsilon)
+    d_ema_alpha: float = 0.9  # EMA weight of the past for the D term's J
+    cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
+    lambda_init: float = 0.0  # initial multiplier (starts the integral term)
+    lambda_max: float = 10.0  # multiplier cap; also caps the integral (anti-windup)
+    # Per-step cost assumed forever after a fall (absorbing state). Without it a fall ends the
+    # cost stream, so a heavily constrained env would learn that falling is quiet; a fall is
+    # in fact the loudest event. A falling step's cost gets gamma * fall_cost / (1 - gamma).
+    fall_cost: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd", "lambda_init", "fall_cost"):
+            _in_range(f"lagrange.{name}", getattr(self, name), 0.0, math.inf)
+        _positive_int("lagrange.d_delay", self.d_delay)
+        for name in ("p_ema_alpha", "d_ema_alpha", "cost_ema_alpha"):
+            _in_range(f"lagrange.{name}", getattr(self, name), 0.0, 0.999999)
+        _positive("lagrange.lambda_max", self.lambda_max)
+        _require(self.lambda_init <= self.lambda_max, "lagrange.lambda_init", self.lambda_init,
+                 f"at most lambda_max = {self.lambda_max}")
+
+
+@dataclass
+class NetworkConfig:
+    """Actor and critic sizes (paper Sec. IV-A: [512, 256, 128] ELU, 64-d successor features)."""
+
+    actor_hidden: tuple[int, ...] = (512, 256, 128)  # hidden layer widths of the actor MLP
+    critic_hidden: tuple[int, ...] = (512, 256, 128)  # plain critics, and xi_f(s) of the SF critics
+    activation: Literal["elu", "relu", "tanh"] = "elu"
+    sf_dim: int = 64  # length of xi_f(s) and w_f(epsilon), eq. (6)
+    epsilon_hidden: tuple[int, ...] = (64, 64)  # hidden widths of the w_f(epsilon) MLP
+
+    def __post_init__(self) -> None:
+        for name in ("actor_hidden", "critic_hidden", "epsilon_hidden"):
+            sizes = getattr(self, name)
+            _require(len(sizes) > 0 and all(isinstance(s, int) and s > 0 for s in sizes),
+                     f"network.{name}", sizes, "a non-empty list of positive integers")
+        _positive_int("network.sf_dim", self.sf_dim)
+
+
+@dataclass
+class CurriculumConfig:
+    """Two-stage curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay.
+
+    scale(k) = final_scale + (1 - final_scale) * (1 - sigmoid((k - c) / w)) with
+    c = centre_fraction * iterations and w = width_fraction * iterations (k: iteration).
+    """
+
+    centre_fraction: float = 0.2  # decay centre as a fraction of the run (paper: 2k of 10k)
+    width_fraction: float = 0.02  # sigmoid width w as a fraction of the run; 95% -> 5% takes ~6 w
+    final_scale: float = 0.0  # gait-reward multiplier reached at the end of the decay
+
+    def __post_init__(self) -> None:
+        _in_range("curriculum.centre_fraction", self.centre_fraction, 0.0, 1.0)
+        _in_range("curriculum.width_fraction", self.width_fraction, 1e-6, 1.0)
+        _in_range("curriculum.final_scale", self.final_scale, 0.0, 1.0)
+
+
+@dataclass
+class TrainConfig:
+    """One training run. `epsilon` is for saferl only, `cost_weight` for morl only.
+
+    The defaults are the `cpu` preset (see `make_train_config` for `paper`).
+    """
+
+    method: str = "cncp"  # one of METHOD_NAMES
+    seed: int = 0
+    num_envs: int = 1024  # parallel environments N
+    iterations: int = 1500  # PPO iterations (each num_envs * ppo.num_steps samples)
+    epsilon: float | None = None  # saferl's single constraint level, normalized cost in [0, 1]
+    cost_weight: float | None = None  # morl's w in r - w * c (reward units per unit cost per step)
+    preset: str = "cpu"  # the preset these values started from (recorded, see PRESET_NAMES)
+    checkpoint_interval: int = 50  # iterations between checkpoints (last.pt, best.pt)
+    torch_threads: int = 2  # torch intra-op threads (collection and update alternate with physics)
+    physics_threads: int = 2  # threads stepping the simulation batch
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)
+    network: NetworkConfig = field(default_factory=lambda: NetworkConfig(actor_hidden=CPU_HIDDEN,
+                                                                         critic_hidden=CPU_HIDDEN))
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+
+    @property
+    def terrain(self) -> str:
+        """The terrain kind, held by the environment config ("flat" or "rough")."""
+        return self.env.terrain
+
+    def __post_init__(self) -> None:
+        _require(self.method in METHOD_NAMES, "method", self.method, f"one of {list(METHOD_NAMES)}")
+        _require(self.preset in PRESET_NAMES, "preset", self.preset, f"one of {list(PRESET_NAMES)}")
+        for name in ("num_envs", "iterations", "checkpoint_interval", "torch_threads", "physics_threads"):
+            _positive_int(name, getattr(self, name))
+        _require(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
+        if self.method == "saferl":
+            _require(self.epsilon is not None, "epsilon", self.epsilon,
+                     "a constraint level in [0, 1] for method saferl")
+            _in_range("epsilon", self.epsilon, 0.0, 1.0)
+        else:
+            _require(self.epsilon is None, "epsilon", self.epsilon,
+                     f"no value: method {self.method} does not take a fixed epsilon (saferl only)")
+        if self.method == "morl":
+            _require(self.cost_weight is not None, "cost_weight", self.cost_weight,
+                     "a weight >= 0 for method morl")
+            _in_range("cost_weight", self.cost_weight, 0.0, math.inf)
+        else:
+            _require(self.cost_weight is None, "cost_weight", self.cost_weight,
+                     f"no value: method {self.method} does not take a cost weight (morl only)")
+        _require(self.num_envs * self.ppo.num_steps >= self.ppo.num_minibatches, "ppo.num_minibatches",
+                 self.ppo.num_minibatches, f"at most num_envs * num_steps = {self.num_envs * self.ppo.num_steps}")
+
+
+# Changes from the TrainConfig defaults per preset. cpu: sized for 2 cores (timings in
+# docs/training.md); paper: Sec. IV-A (4000 envs, 10k iterations, [512, 256, 128]).
+_PRESETS: dict[str, dict] = {
+    "cpu": {},
+    "paper": dict(num_envs=4000, iterations=10000, checkpoint_interval=500, network=NetworkConfig()),
+}
+
+
+def make_train_config(method: str, terrain: str = "flat", seed: int = 0, preset: str = "cpu",
+                      **overrides) -> TrainConfig:
+    """A `TrainConfig` from a preset, with `terrain` set in the env config and other fields
+    (e.g. epsilon, cost_weight, num_envs, iterations) overridden by keyword."""
+    _require(preset in _PRESETS, "preset", preset, f"one of {list(_PRESETS)}")
+    values = copy.deepcopy(_PRESETS[preset])
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    env = values.pop("env", EnvConfig())
+    return TrainConfig(method=method, seed=seed, preset=preset,
+                       env=dataclasses.replace(env, terrain=terrain), **values)

@@ -1,0 +1,104 @@
+"""PID Lagrange multipliers, one per environment (paper Sec. III-D; Stooke, Achiam & Abbeel 2020, Alg. 2).
+
+Environment i has its own constraint level eps_i and its own multiplier lambda_i; all
+N controllers are updated together with vector operations, once per iteration:
+
+    J_i     <- a_J J_i + (1 - a_J) Jhat_i                  cost smoothing across iterations
+    delta_i  = J_i - eps_i
+    I_i     <- clip(I_i + K_i delta_i, 0, lambda_max)      integral (capped: anti-windup)
+    P_i     <- a_P P_i + (1 - a_P) delta_i                 proportional term on an EMA of delta
+    Jd_i    <- a_D Jd_i + (1 - a_D) J_i
+    D_i      = max(0, Jd_i - Jd_i[d_delay iterations ago]) derivative term: only rises count
+    lambda_i = clip(K_p P_i + I_i + K_d D_i, 0, lambda_max)
+
+Which J. The constraint is on the normalized episode cost, the mean of c_t over an
+episode. Episodes last 20 s = 1000 policy steps, so with 24 steps per iteration an
+environment finishes an episode only every ~40 iterations: waiting for episode ends
+would update each lambda_i about 40x too rarely. Instead Jhat_i is the environment's
+mean per-step cost over the current iteration's rollout, an unbiased (noisier)
+estimate of the same quantity, and J_i is its EMA across iterations (a_J = 0.9: a
+time constant of ~10 iterations, 4.8 s of walking, 10-20 gait cycles). At the first
+update every EMA starts at its first sample, so no term starts from an artificial zero.
+
+Why these gains (`LagrangeConfig` defaults: K_p 1.0, K_i 0.05, K_d 0.5, delay 10,
+a_P = a_D = 0.9, lambda_max 10). The reference implementation's K_p 0.1, K_i 0.01,
+K_d 0.01 are for episode-summed costs with budgets around 25, updated once per epoch
+of ~20 episodes. Here delta is a normalized cost (|delta| <= 1, typically 0.05-0.3),
+about 100x smaller, and an iteration is ~20x shorter than such an epoch. With K_i 0.05 a
+constant violation of 0.2 adds 0.01 per iteration, i.e. lambda 1 after ~100 iterations
+(~5% of a CPU run), fast enough to act within the run yet slow against the per-env noise
+of Jhat (its random walk in I stays ~10x below its drift). K_p 1.0 gives an immediate
+response of the size of the violation; K_d 0.5 damps overshoot when J climbs quickly.
+The EMAs stay at 0.9 (not the reference 0.95) because J is already smoothed: more lag
+in the loop would make the controller oscillate. lambda_max 10: the Lagrangian
+advantage weighs A_r by 1/(1+lambda) and A_c by lambda/(1+lambda); at 10 the reward
+keeps 9% of the weight. eps = 0 is not attainable (standing still still costs the
+contact-force term), so the lowest-eps environments sit at the cap, and the cap is what
+bounds how much tracking they give up.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from quietpaw.config import ConfigError
+from quietpaw.learn.config import LagrangeConfig
+
+
+class PIDLagrangian:
+    """Vectorised PID Lagrange multipliers for constraint levels `epsilon` [N]."""
+
+    def __init__(self, cfg: LagrangeConfig, epsilon: torch.Tensor) -> None:
+        if epsilon.ndim != 1 or not bool(torch.isfinite(epsilon).all()):
+            raise ConfigError(f"epsilon: expected a 1-d tensor of finite constraint levels, got {epsilon}")
+        self.cfg = cfg
+        self.epsilon = epsilon.float().clone()
+        n = epsilon.shape[0]
+        self.cost = torch.zeros(n)  # J_i, smoothed normalized cost
+        self.integral = torch.full((n,), cfg.lambda_init)  # I_i
+        self.delta_p = torch.zeros(n)  # P_i, EMA of delta
+        self.cost_d = torch.zeros(n)  # Jd_i, EMA of J for the derivative
+        self.cost_d_history = torch.zeros(cfg.d_delay, n)  # Jd_i of the last d_delay iterations
+        self.lagrange = torch.full((n,), cfg.lambda_init)  # lambda_i
+        self.initialized = False
+
+    def update(self, iteration_cost: torch.Tensor) -> torch.Tensor:
+        """Update with each env's mean per-step cost of this iteration [N]; returns lambda [N]."""
+        c = self.cfg
+        if iteration_cost.shape != self.epsilon.shape:
+            raise ConfigError(f"iteration_cost: expected shape {tuple(self.epsilon.shape)}, "
+                              f"got {tuple(iteration_cost.shape)}")
+        j_hat = iteration_cost.float()
+        if not self.initialized:
+            self.cost = j_hat.clone()
+            self.delta_p = self.cost - self.epsilon
+            self.cost_d = self.cost.clone()
+            self.cost_d_history[:] = self.cost_d
+            self.initialized = True
+        else:
+            self.cost = c.cost_ema_alpha * self.cost + (1 - c.cost_ema_alpha) * j_hat
+        delta = self.cost - self.epsilon
+        self.integral = (self.integral + c.ki * delta).clamp(0.0, c.lambda_max)
+        self.delta_p = c.p_ema_alpha * self.delta_p + (1 - c.p_ema_alpha) * delta
+        self.cost_d = c.d_ema_alpha * self.cost_d + (1 - c.d_ema_alpha) * self.cost
+        derivative = (self.cost_d - self.cost_d_history[0]).clamp(min=0.0)
+        self.cost_d_history = torch.cat([self.cost_d_history[1:], self.cost_d[None]])
+        self.lagrange = (c.kp * self.delta_p + self.integral + c.kd * derivative).clamp(0.0, c.lambda_max)
+        return self.lagrange
+
+    def violation(self) -> torch.Tensor:
+        """max(0, J_i - eps_i) per environment [N] (0 before the first update)."""
+        return (self.cost - self.epsilon).clamp(min=0.0) if self.initialized else torch.zeros_like(self.cost)
+
+    _STATE = ("epsilon", "cost", "integral", "delta_p", "cost_d", "cost_d_history", "lagrange")
+
+    def state_dict(self) -> dict:
+        return {**{k: getattr(self, k).clone() for k in self._STATE}, "initialized": self.initialized}
+
+    def load_state_dict(self, state: dict) -> None:
+        for k in self._STATE:
+            if state[k].shape != getattr(self, k).shape:
+                raise ConfigError(f"lagrange state {k}: expected shape {tuple(getattr(self, k).shape)}, "
+                                  f"got {tuple(state[k].shape)}")
+            setattr(self, k, state[k].clone())
+        self.initialized = bool(state["initialized"])

@@ -1,0 +1,120 @@
+"""PPO-Lagrangian update (paper Sec. III-D, eqs. (7)-(10), Alg. 1 lines 4-11).
+
+Given one iteration's rollout and each environment's multiplier lambda_i:
+
+    A_t^i  = (A_r - lambda_i A_c) / (1 + lambda_i)                       eq. (8)
+    L^i    = E[min(eta_t A_t^i, clip(eta_t, 1 - e, 1 + e) A_t^i)]          eq. (10)
+    L_actor = (1/N) sum_i L^i  = the mean over all samples (every env has T)  eq. (9)
+    L_critic(theta_f) = E[(V_f(s, eps) - J_f)^2], f in {r, c}                eq. (7)
+
+Loss minimized: -L_actor + value_coef (L_r + L_c) - entropy_coef H[pi]. The Lagrangian
+advantage is normalized over the whole batch before the epochs. Unconstrained methods
+(ppo, morl) pass lambda = 0, so A = A_r; their cost critic is still trained, for logging.
+Gradient norms are clipped per network (actor, reward critic, cost critic): cost returns
+are up to ~100x larger than reward returns, and one global clip would let the cost
+critic's gradient shrink the actor's step.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from quietpaw.learn.actor_critic import ActorCritic
+from quietpaw.learn.config import PPOConfig
+from quietpaw.learn.storage import RolloutStorage
+
+
+def lagrangian_advantage(reward_advantages: torch.Tensor, cost_advantages: torch.Tensor,
+                         lagrange: torch.Tensor) -> torch.Tensor:
+    """Eq. (8) for advantages [T, N] and each environment's own multiplier lambda [N]."""
+    lam = lagrange[None, :]
+    return (reward_advantages - lam * cost_advantages) / (1.0 + lam)
+
+
+def gaussian_kl(mean_old: torch.Tensor, std_old: torch.Tensor, mean_new: torch.Tensor,
+                std_new: torch.Tensor) -> torch.Tensor:
+    """KL(old || new) of diagonal Gaussians, summed over action dimensions: [B]."""
+    return (torch.log(std_new / std_old)
+            + (std_old.square() + (mean_old - mean_new).square()) / (2.0 * std_new.square())
+            - 0.5).sum(-1)
+
+
+class PPOLagrangian:
+    """Adam on actor and both critics with the clipped-surrogate Lagrangian objective."""
+
+    def __init__(self, model: ActorCritic, cfg: PPOConfig) -> None:
+        self.model = model
+        self.cfg = cfg
+        self.learning_rate = cfg.learning_rate
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
+        self.networks: tuple[nn.Module, ...] = (model.actor, model.reward_critic, model.cost_critic)
+
+    def update(self, storage: RolloutStorage, lagrange: torch.Tensor,
+               generator: torch.Generator | None = None) -> dict[str, float]:
+        """One PPO-Lagrangian update on `storage` (returns computed); lagrange: lambda_i [N].
+        Returns the means over minibatches of the loss terms and diagnostics."""
+        cfg, model = self.cfg, self.model
+        advantages = lagrangian_advantage(storage.reward_advantages, storage.cost_advantages, lagrange)
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+        totals = dict.fromkeys(("surrogate_loss", "value_loss_reward", "value_loss_cost", "entropy",
+                                "kl", "clip_fraction"), 0.0)
+        count = 0
+        for mb in storage.minibatches(advantages, cfg.num_minibatches, cfg.num_epochs, generator):
+            dist = model.distribution(mb.obs, mb.epsilon)
+            log_probs = dist.log_prob(mb.actions).sum(-1)
+            entropy = dist.entropy().sum(-1).mean()
+            with torch.no_grad():
+                kl = gaussian_kl(mb.action_mean, mb.action_std, dist.mean, dist.stddev).mean()
+            if cfg.schedule == "adaptive":
+                self._adapt_learning_rate(float(kl))
+
+            # eqs. (9)-(10): clipped surrogate with eta = pi_theta / pi_theta_old, mean over samples
+            ratio = torch.exp(log_probs - mb.log_probs)
+            surrogate = torch.min(ratio * mb.advantages,
+                                  ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * mb.advantages).mean()
+
+            # eq. (7): both critics regress the returns under each sample's own epsilon
+            reward_value, cost_value = model.values(mb.critic_obs, mb.epsilon)
+            value_loss_reward = (reward_value - mb.reward_returns).square().mean()
+            value_loss_cost = (cost_value - mb.cost_returns).square().mean()
+
+            loss = (-surrogate + cfg.value_coef * (value_loss_reward + value_loss_cost)
+                    - cfg.entropy_coef * entropy)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            for net in self.networks:
+                nn.utils.clip_grad_norm_(net.parameters(), cfg.max_grad_norm)
+            self.optimizer.step()
+
+            totals["surrogate_loss"] -= surrogate.item()
+            totals["value_loss_reward"] += value_loss_reward.item()
+            totals["value_loss_cost"] += value_loss_cost.item()
+            totals["entropy"] += entropy.item()
+            totals["kl"] += kl.item()
+            totals["clip_fraction"] += ((ratio - 1.0).abs() > cfg.clip).float().mean().item()
+            count += 1
+        metrics = {k: v / count for k, v in totals.items()}
+        metrics["learning_rate"] = self.learning_rate
+        metrics["action_std"] = model.actor.log_std.exp().mean().item()
+        return metrics
+
+    def _adapt_learning_rate(self, kl: float) -> None:
+        """Adaptive-KL schedule: step size / 1.5 above 2x the target KL, x 1.5 below half of it."""
+        cfg = self.cfg
+        if kl > 2.0 * cfg.desired_kl:
+            self.learning_rate = max(cfg.min_learning_rate, self.learning_rate / 1.5)
+        elif 0.0 < kl < 0.5 * cfg.desired_kl:
+            self.learning_rate = min(cfg.max_learning_rate, self.learning_rate * 1.5)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = float(state["learning_rate"])
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate

@@ -1,0 +1,173 @@
+"""One training iteration of Alg. 1 (paper Sec. III-D): collect, update the PID multipliers, PPO-Lagrangian update.
+
+`Trainer` owns the networks, the optimizer, the multipliers and the rollout storage,
+and steps a `Go2Env`; it writes no files (the `Runner` does), so benchmarks reuse it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import torch
+
+from quietpaw.learn.actor_critic import ActorCritic
+from quietpaw.learn.config import TrainConfig
+from quietpaw.learn.curriculum import gait_reward_scale
+from quietpaw.learn.lagrange import PIDLagrangian
+from quietpaw.learn.methods import assign_epsilon, get_method
+from quietpaw.learn.ppo_lagrangian import PPOLagrangian
+from quietpaw.learn.storage import RolloutStorage
+
+EPSILON_BINS = tuple((i / 5, (i + 1) / 5) for i in range(5))  # per-bin cost columns: [0, 0.2), ..., [0.8, 1]
+EPISODE_WINDOW = 100  # finished episodes kept for the rolling episode statistics
+
+
+def bin_name(lo: float, hi: float) -> str:
+    return f"cost_eps{lo:.1f}-{hi:.1f}"
+
+
+class Trainer:
+    """PPO-Lagrangian on `env` (a Go2Env with cfg.num_envs environments) for the method of `cfg`."""
+
+    def __init__(self, cfg: TrainConfig, env) -> None:
+        if env.num_envs != cfg.num_envs:
+            raise ValueError(f"env has {env.num_envs} environments, config expects num_envs = {cfg.num_envs}")
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        self.cfg, self.env = cfg, env
+        self.method = get_method(cfg.method)
+        self.epsilon = assign_epsilon(cfg)
+        self.model = ActorCritic(self.method.conditioning, env.num_obs, env.num_critic_obs, env.num_actions,
+                                 cfg.network, cfg.ppo.init_action_std, cfg.ppo.normalize_observations)
+        self.ppo = PPOLagrangian(self.model, cfg.ppo)
+        self.lagrange = None
+        if self.method.constrained:
+            self.lagrange = PIDLagrangian(cfg.lagrange, self.epsilon[:1] if self.method.shared_lagrange
+                                          else self.epsilon)
+        self.storage = RolloutStorage(cfg.ppo.num_steps, cfg.num_envs, env.num_obs, env.num_critic_obs,
+                                      env.num_actions, self.epsilon)
+        self.generator = torch.Generator().manual_seed(cfg.seed)  # action noise and minibatch order
+        self.obs, self.critic_obs = env.reset()
+        self.episode_returns: deque[float] = deque(maxlen=EPISODE_WINDOW)
+        self.episode_costs: deque[float] = deque(maxlen=EPISODE_WINDOW)
+        self.episode_return = torch.zeros(cfg.num_envs)
+
+    def current_lagrange(self) -> torch.Tensor:
+        """lambda_i [N] (a shared multiplier repeated; zeros for unconstrained methods)."""
+        if self.lagrange is None:
+            return torch.zeros(self.cfg.num_envs)
+        return self.lagrange.lagrange.expand(self.cfg.num_envs)
+
+    def update_lagrange(self, env_cost: torch.Tensor) -> torch.Tensor:
+        """One PID step on each env's mean per-step cost [N] (their mean, if shared); lambda_i [N]."""
+        if self.lagrange is not None:
+            self.lagrange.update(env_cost.mean(0, keepdim=True) if self.method.shared_lagrange else env_cost)
+        return self.current_lagrange()
+
+    @torch.inference_mode()
+    def collect(self) -> dict:
+        """Fill the storage with num_steps steps of every env (sampled actions) and compute GAE.
+        Returns rollout statistics; "env_cost" [N] is each env's mean per-step cost c_t."""
+        cfg, env, model, st = self.cfg, self.env, self.model, self.storage
+        gamma = cfg.ppo.gamma
+        st.clear()
+        env_cost = torch.zeros(cfg.num_envs)
+        reward_sum = tracking_sum = 0.0
+        diverged = 0
+        episode_sums: dict[str, float] = {}
+        episode_count = 0
+        for _ in range(cfg.ppo.num_steps):
+            obs_n, critic_obs_n = model.normalize(self.obs, self.critic_obs, update=True)
+            dist = model.distribution(obs_n, self.epsilon)
+            actions = dist.mean + dist.stddev * torch.randn(dist.mean.shape, generator=self.generator)
+            log_probs = dist.log_prob(actions).sum(-1)
+            reward_value, cost_value = model.values(critic_obs_n, self.epsilon)
+            s = env.step(actions)
+            reward = s.reward - cfg.cost_weight * s.cost if self.method.cost_in_reward else s.reward
+            # time-out bootstrapping: a cut (not ended) episode continues with value ~ V(s);
+            # a fall continues as an absorbing state of cost fall_cost per step
+            time_out = s.time_out.float()
+            fell = (s.done & ~s.time_out).float()
+            fall_value = cfg.lagrange.fall_cost / (1.0 - gamma)
+            st.add(obs_n, critic_obs_n, actions, log_probs, dist.mean, dist.stddev,
+                   reward + gamma * reward_value * time_out,
+                   s.cost + gamma * (cost_value * time_out + fall_value * fell),
+                   s.done, s.time_out, reward_value, cost_value)
+            self.obs, self.critic_obs = s.obs, s.critic_obs
+
+            env_cost += s.cost
+            reward_sum += float(s.reward.mean())
+            tracking_sum += float(s.info["tracking_error"].mean())
+            diverged += int(s.info["diverged"])
+            self.episode_return += s.reward
+            if bool(s.done.any()):
+                ended = int(s.done.sum())
+                for key, value in s.info["episode"].items():
+                    episode_sums[key] = episode_sums.get(key, 0.0) + value * ended
+                episode_count += ended
+                self.episode_returns.extend(self.episode_return[s.done].tolist())
+                self.episode_return[s.done] = 0.0
+                ended_cost = s.info["episode_cost"]
+                self.episode_costs.extend(ended_cost[~torch.isnan(ended_cost)].tolist())
+        obs_n, critic_obs_n = model.normalize(self.obs, self.critic_obs, update=False)
+        last_reward_value, last_cost_value = model.values(critic_obs_n, self.epsilon)
+        st.compute_returns(last_reward_value, last_cost_value, gamma, cfg.ppo.gae_lambda)
+        steps = cfg.ppo.num_steps
+        return {"env_cost": env_cost / steps, "reward_per_step": reward_sum / steps,
+                "tracking_error": tracking_sum / steps, "diverged": diverged,
+                "episode": {k: v / episode_count for k, v in episode_sums.items()}}
+
+    def iterate(self, iteration: int) -> dict[str, float]:
+        """Run iteration `iteration` (0-based) of cfg.iterations; returns its metrics (floats) and,
+        under "episode", the env's means over the episodes that ended during the rollout."""
+        cfg = self.cfg
+        scale = gait_reward_scale(cfg.curriculum, iteration, cfg.iterations)
+        self.env.set_gait_reward_scale(scale)
+        t0 = time.perf_counter()
+        rollout = self.collect()
+        t1 = time.perf_counter()
+        env_cost = rollout["env_cost"]
+        lagrange = self.update_lagrange(env_cost)
+        losses = self.ppo.update(self.storage, lagrange, self.generator)
+        t2 = time.perf_counter()
+
+        samples = cfg.num_envs * cfg.ppo.num_steps
+        violation = self.lagrange.violation() if self.lagrange is not None else torch.zeros(1)
+        nan = float("nan")
+        metrics = {
+            "reward_per_step": rollout["reward_per_step"],
+            "episode_return": sum(self.episode_returns) / len(self.episode_returns) if self.episode_returns else nan,
+            "cost_per_step": float(env_cost.mean()),
+            "episode_cost": sum(self.episode_costs) / len(self.episode_costs) if self.episode_costs else nan,
+            "cost_violation": float(violation.mean()),
+            "lagrange_mean": float(lagrange.mean()),
+            "lagrange_max": float(lagrange.max()),
+            "tracking_error": rollout["tracking_error"],
+            "gait_reward_scale": scale,
+            "diverged": rollout["diverged"],
+            **losses,
+            "collect_s": t1 - t0,
+            "update_s": t2 - t1,
+            "collect_fps": samples / (t1 - t0),
+            "update_fps": samples / (t2 - t1),
+            "fps": samples / (t2 - t0),
+            "episode": rollout["episode"],
+        }
+        for lo, hi in EPSILON_BINS:
+            below = self.epsilon <= hi if hi == 1.0 else self.epsilon < hi
+            inside = (self.epsilon >= lo) & below
+            metrics[bin_name(lo, hi)] = float(env_cost[inside].mean()) if bool(inside.any()) else nan
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"model": self.model.state_dict(), "ppo": self.ppo.state_dict(),
+                "lagrange": self.lagrange.state_dict() if self.lagrange is not None else None,
+                "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.model.load_state_dict(state["model"])
+        self.ppo.load_state_dict(state["ppo"])
+        if self.lagrange is not None:
+            self.lagrange.load_state_dict(state["lagrange"])
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,198 @@
+"""The Go2 environment on real MuJoCo physics: standing, impacts, the noise cost, resets."""
+
+import numpy as np
+import pytest
+import torch
+
+from quietpaw.config import ConfigError
+from quietpaw.sim import go2
+from quietpaw.sim.engine import State
+from quietpaw.sim.mujoco_batch import MujocoBatchEngine
+from quietpaw.task import commands as C
+from quietpaw.task import cost as cost_mod
+from quietpaw.task.config import EnvConfig
+from quietpaw.task.env import Go2Env
+
+
+def quiet_cfg(**kw) -> EnvConfig:
+    cfg = EnvConfig(**kw).evaluation()
+    return cfg
+
+
+def standing_state(n: int, height: float) -> State:
+    z = np.zeros((n, 3))
+    return State(np.tile([0.0, 0.0, height], (n, 1)), np.tile([1.0, 0, 0, 0], (n, 1)), z, z.copy(),
+                 np.tile(go2.DEFAULT_JOINT_POS, (n, 1)), np.zeros((n, 12)))
+
+
+def test_standing_go2_stays_up_and_feet_carry_its_weight():
+    eng = MujocoBatchEngine(go2.SimConfig(), 2, num_threads=1)
+    eng.set_state(np.arange(2), standing_state(2, 0.33))
+    targets = np.tile(go2.DEFAULT_JOINT_POS, (2, 1))
+    forces = []
+    for _ in range(250):  # 5 s at 50 Hz
+        sub = eng.step(targets)
+        forces.append(sub.contact_force.sum(axis=2).mean(axis=1))
+    st = eng.state()
+    assert (st.base_pos[:, 2] > 0.22).all()
+    up = np.abs(st.base_quat[:, 0]) ** 2 - np.sum(st.base_quat[:, 1:3] ** 2, axis=1)  # cos of tilt-ish
+    assert (up > 0.95).all()
+    weight = eng.mass * 9.81
+    mean_force = np.mean(forces[-25:], axis=0)  # last 0.5 s
+    np.testing.assert_allclose(mean_force, weight, rtol=0.03)
+    assert sub.contact[:, -1].all()
+
+
+def drop_cost(extra_height: float) -> tuple[float, float]:
+    """Impact cost of dropping the robot (the largest substep cost in the first second)
+    and the largest impact speed."""
+    cfg = quiet_cfg()
+    cfg.init_height = 0.32 + extra_height  # feet touch at 0.32 m
+    env = Go2Env(cfg, 1, seed=0, num_threads=1)
+    env.reset()
+    costs, speeds = [], []
+    for _ in range(50):
+        s = env.step(torch.zeros(1, 12))
+        costs.append(env.last_substep_cost.max())
+        speeds.append(env.last_impact_speed.max())
+    return float(np.max(costs)), float(np.max(speeds))
+
+
+def test_higher_drop_costs_strictly_more_and_impact_speed_matches_free_fall():
+    low_cost, low_speed = drop_cost(0.05)
+    high_cost, high_speed = drop_cost(0.20)
+    assert high_cost > low_cost
+    # touchdown speed of a free fall from that height
+    assert high_speed == pytest.approx(np.sqrt(2 * 9.81 * 0.20), rel=0.1)
+    assert low_speed < high_speed
+
+
+def test_cost_is_monotone_in_force_and_impact_speed_and_bounded():
+    cfg = cost_mod.CostConfig()
+    f = np.linspace(0, 600, 121)
+    on = np.ones((f.size, 4), dtype=bool)
+    by_force = cost_mod.substep_cost(cfg, np.repeat(f[:, None], 4, 1), on, np.zeros((f.size, 4)))
+    assert np.all(np.diff(by_force) >= 0) and by_force[-1] > by_force[0]
+    v = np.linspace(0, 5, 101)
+    by_speed = cost_mod.substep_cost(cfg, np.zeros((v.size, 4)), np.ones((v.size, 4), bool), np.repeat(v[:, None], 4, 1))
+    assert np.all(np.diff(by_speed) >= 0)
+    assert np.all(np.diff(by_speed[v <= 3.0]) > 0)  # strictly rising over realistic speeds
+    rng = np.random.default_rng(0)
+    F, V = rng.uniform(0, 2000, (1000, 4)), rng.uniform(0, 20, (1000, 4))
+    for form in ("monotone", "literal"):
+        c = cost_mod.substep_cost(cost_mod.CostConfig(form=form), F, rng.uniform(size=(1000, 4)) < 0.5, V)
+        assert c.min() >= 0 and c.max() <= 1
+    # the literal (as printed) form falls as force grows
+    lit = cost_mod.substep_cost(cost_mod.CostConfig(form="literal"), np.repeat(f[:, None], 4, 1), on,
+                                np.zeros((f.size, 4)))
+    assert np.all(np.diff(lit) <= 0) and lit[0] > lit[-1]
+
+
+def test_impact_speed_only_on_touchdown_substeps():
+    contact = np.array([[[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]]], dtype=bool)
+    vel = np.zeros((1, 4, 4, 3))
+    vel[0, 0, 0] = [0, 0, -1.5]  # FL falling before it lands on substep 1
+    vel[0, 2, 3] = [0, 0.6, -0.8]  # RR before it lands on substep 3
+    v = cost_mod.impact_speed(contact, vel, np.zeros((1, 4), bool), np.zeros((1, 4, 3)))
+    expected = np.zeros((1, 4, 4))
+    expected[0, 1, 0] = 1.5
+    expected[0, 3, 3] = 1.0
+    np.testing.assert_allclose(v, expected)
+
+
+def test_same_seed_same_trajectory_other_seed_differs():
+    def run(seed):
+        env = Go2Env(EnvConfig(), 4, seed=seed, num_threads=1)
+        obs, _ = env.reset()
+        g = torch.Generator().manual_seed(0)
+        out = [obs]
+        for _ in range(30):
+            out.append(env.step(torch.randn(4, 12, generator=g) * 0.5).obs)
+        return torch.stack(out)
+
+    a, b, c = run(3), run(3), run(4)
+    assert torch.equal(a, b)
+    assert not torch.allclose(a, c)
+
+
+def test_injected_nan_resets_only_that_environment():
+    env = Go2Env(quiet_cfg(), 4, seed=0, num_threads=1)
+    env.reset()
+    for _ in range(5):
+        env.step(torch.zeros(4, 12))
+    env.engine._qpos[2, 7] = np.nan
+    s = env.step(torch.zeros(4, 12))
+    assert s.info["diverged"] == 1
+    assert s.done.tolist() == [False, False, True, False]
+    assert env.episode_steps.tolist() == [6, 6, 0, 6]
+    assert torch.isfinite(s.obs).all() and torch.isfinite(s.reward).all() and torch.isfinite(s.cost).all()
+    s = env.step(torch.zeros(4, 12))
+    assert s.info["diverged"] == 0 and not s.done.any()
+
+
+def test_observation_layout_shapes_and_values():
+    env = Go2Env(quiet_cfg(), 8, seed=1, num_threads=1)
+    obs, critic = env.reset()
+    assert obs.shape == (8, env.num_obs) and critic.shape == (8, env.num_critic_obs)
+    assert sum(n for _, n in env.obs_layout) == env.num_obs == 56
+    assert [name for name, _ in env.obs_layout] == ["projected_gravity", "base_ang_vel", "command", "joint_pos",
+                                                     "joint_vel", "last_action", "gait_clock"]
+    for _ in range(10):
+        s = env.step(torch.zeros(8, 12))
+    sl, start = {}, 0
+    for name, size in env.obs_layout:
+        sl[name] = slice(start, start + size)
+        start += size
+    o = s.obs.numpy()
+    np.testing.assert_allclose(np.linalg.norm(o[:, sl["projected_gravity"]], axis=1), 1.0, atol=1e-5)
+    assert (o[:, sl["projected_gravity"]][:, 2] < -0.9).all()  # standing upright
+    assert np.abs(o[:, sl["gait_clock"]]).max() <= 1.0
+    st = env.engine.state()
+    np.testing.assert_allclose(o[:, sl["joint_pos"]], st.joint_pos - go2.DEFAULT_JOINT_POS, atol=1e-6)
+    # the critic sees the actor's observation first, then the privileged terms
+    np.testing.assert_allclose(s.critic_obs[:, :env.num_obs], s.obs)
+    cmd = o[:, sl["command"]]
+    cc = env.cfg.commands
+    assert ((cmd[:, C.VX] >= cc.vx[0]) & (cmd[:, C.VX] <= cc.vx[1])).all()
+    assert ((cmd[:, C.FREQ] >= cc.gait_frequency[0]) & (cmd[:, C.FREQ] <= cc.gait_frequency[1])).all()
+    assert np.allclose(cmd[:, C.PHASE:C.BOUND + 1], [0.5, 0.0, 0.0])  # trot
+
+
+def test_trot_clock_pairs_diagonal_feet():
+    env = Go2Env(quiet_cfg(), 2, seed=0, num_threads=1)
+    env.reset()
+    env.fix_commands(1.0)
+    s = env.step(torch.zeros(2, 12))
+    clock = s.obs[:, -4:].numpy()  # FL, FR, RL, RR
+    np.testing.assert_allclose(clock[:, 0], clock[:, 3], atol=1e-6)
+    np.testing.assert_allclose(clock[:, 1], clock[:, 2], atol=1e-6)
+    np.testing.assert_allclose(clock[:, 0], -clock[:, 1], atol=1e-6)  # half a cycle apart
+    assert np.allclose(s.obs[:, 6], 1.0)  # vx command
+
+
+def test_rough_heightmap_matches_the_simulated_ground():
+    cfg = quiet_cfg(terrain="rough")
+    eng = MujocoBatchEngine(cfg.sim, 1, "rough", cfg.rough, num_threads=1)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-5, 5, (20, 2))
+    pnt = np.column_stack([xy, np.full(20, 2.0)])
+    dist, geom = eng.batch.ray(pnt, np.tile([0.0, 0.0, -1.0], (20, 1)))
+    ground = 2.0 - dist[0]
+    assert (geom[0] == eng.index.floor_geom).all()
+    np.testing.assert_allclose(eng.ground_height(xy[None])[0], ground, atol=0.01)
+    assert np.ptp(ground) > 0.02  # it is really rough
+
+
+def test_bad_config_values_raise_clear_errors():
+    with pytest.raises(ConfigError, match="-3"):
+        Go2Env(EnvConfig(), -3)
+    with pytest.raises(ConfigError, match="lava"):
+        EnvConfig(terrain="lava")
+    with pytest.raises(ConfigError, match="steel"):
+        cost_mod.CostConfig(form="steel")
+    with pytest.raises(ValueError, match="1.5"):
+        Go2Env(quiet_cfg(), 1, num_threads=1).set_gait_reward_scale(1.5)
+    env = Go2Env(quiet_cfg(), 2, num_threads=1)
+    env.reset()
+    with pytest.raises(ValueError, match=r"\(2, 12\)"):
+        env.step(torch.zeros(3, 12))

@@ -1,0 +1,168 @@
+"""PPO-Lagrangian: per-env Lagrangian advantage, GAE, value regression on the real Go2 task, bootstrapping."""
+
+import pytest
+import torch
+
+from quietpaw.learn.actor_critic import ActorCritic
+from quietpaw.learn.conditioning import CONDITIONINGS
+from quietpaw.learn.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
+from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage
+from quietpaw.learn.storage import RolloutStorage, _gae
+from quietpaw.learn.trainer import Trainer
+from quietpaw.task.config import EnvConfig
+from quietpaw.task.env import Go2Env
+
+torch.set_num_threads(1)
+NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+
+
+def test_lagrangian_advantage_uses_each_environments_own_multiplier():
+    gen = torch.Generator().manual_seed(0)
+    a_r, a_c = torch.randn(6, 3, generator=gen), torch.randn(6, 3, generator=gen)
+    lam = torch.tensor([0.0, 1.0, 4.0])
+    adv = lagrangian_advantage(a_r, a_c, lam)
+    for i in range(3):
+        torch.testing.assert_close(adv[:, i], (a_r[:, i] - lam[i] * a_c[:, i]) / (1 + lam[i]))
+    torch.testing.assert_close(adv[:, 0], a_r[:, 0])  # lambda 0: the reward advantage alone
+
+
+def bandit_update(lagrange: list[float]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two envs (eps 0 and 1, CONC actor) where both reward and cost equal the first action;
+    returns that action's mean per env before and after one update."""
+    torch.manual_seed(0)
+    m = ActorCritic(CONDITIONINGS["concat"], 4, 4, 12, NET, 1.0, False)
+    eps, obs, zeros = torch.tensor([0.0, 1.0]), torch.zeros(2, 4), torch.zeros(2)
+    no = torch.zeros(2, dtype=torch.bool)
+    st = RolloutStorage(256, 2, 4, 4, 12, eps)
+    with torch.no_grad():
+        for _ in range(256):
+            dist = m.distribution(obs, eps)
+            a = dist.sample()
+            st.add(obs, obs, a, dist.log_prob(a).sum(-1), dist.mean, dist.stddev, a[:, 0], a[:, 0], no, no,
+                   zeros, zeros)
+        st.compute_returns(zeros, zeros, gamma=0.0, gae_lambda=0.95)  # advantage = the action itself
+        before = m.distribution(obs, eps).mean[:, 0]
+    cfg = PPOConfig(num_minibatches=1, entropy_coef=0.0, schedule="fixed", learning_rate=3e-3)
+    PPOLagrangian(m, cfg).update(st, torch.tensor(lagrange), torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        return before, m.distribution(obs, eps).mean[:, 0]
+
+
+def test_update_follows_each_environments_lagrangian_advantage():
+    before, after = bandit_update([0.0, 0.0])
+    assert (after > before).all()  # lambda 0 everywhere: maximize the reward, a0 up in both envs
+    before, after = bandit_update([0.0, 10.0])
+    assert after[0] > before[0]  # env 0 (lambda 0) still pushes a0 up
+    assert after[1] < before[1]  # env 1: (A_r - 10 A_c) / 11 < 0, its cost wins and a0 goes down
+
+
+def test_gae_matches_hand_computation_and_stops_at_dones():
+    r = torch.tensor([[1.0], [2.0], [3.0]])
+    v = torch.tensor([[0.5], [1.0], [1.5]])
+    done = torch.tensor([[False], [True], [False]])
+    adv, ret = _gae(r, v, torch.tensor([2.0]), done, gamma=0.9, gae_lambda=0.5)
+    d2 = 3.0 + 0.9 * 2.0 - 1.5
+    d1 = 2.0 - 1.0  # episode ended at t=1: no bootstrap from t=2
+    d0 = 1.0 + 0.9 * 1.0 - 0.5
+    expected = torch.tensor([[d0 + 0.45 * d1], [d1], [d2]])
+    torch.testing.assert_close(adv, expected)
+    torch.testing.assert_close(ret, expected + v)
+
+
+def test_adaptive_kl_schedule_moves_the_learning_rate_towards_the_target():
+    m = ActorCritic(CONDITIONINGS["none"], 4, 4, 12, NET, 1.0, False)
+    ppo = PPOLagrangian(m, PPOConfig(learning_rate=1e-3, desired_kl=0.01))
+    ppo._adapt_learning_rate(0.05)
+    assert ppo.learning_rate == pytest.approx(1e-3 / 1.5)
+    ppo._adapt_learning_rate(0.001)
+    ppo._adapt_learning_rate(0.001)
+    assert ppo.learning_rate == pytest.approx(1.5e-3)
+    assert all(g["lr"] == ppo.learning_rate for g in ppo.optimizer.param_groups)
+    ppo._adapt_learning_rate(0.01)  # on target: unchanged
+    assert ppo.learning_rate == pytest.approx(1.5e-3)
+
+
+def value_losses(trainer: Trainer) -> tuple[float, float]:
+    st = trainer.storage
+    eps = st.epsilon.expand(st.num_steps, -1).flatten()
+    with torch.no_grad():
+        v_r, v_c = trainer.model.values(st.critic_obs.flatten(0, 1), eps)
+    return (float((v_r - st.reward_returns.flatten()).square().mean()),
+            float((v_c - st.cost_returns.flatten()).square().mean()))
+
+
+def test_updates_on_the_real_go2_task_reduce_the_value_losses():
+    # fall_cost 0: the regression is checked on the plain cost stream (falls add a large
+    # constant target that one update cannot fit)
+    cfg = make_train_config("cncp", num_envs=8, iterations=10, network=NET, torch_threads=1, physics_threads=1,
+                            lagrange=LagrangeConfig(fall_cost=0.0))
+    env = Go2Env(cfg.env, cfg.num_envs, seed=0, num_threads=1)
+    try:
+        trainer = Trainer(cfg, env)
+        for k in range(3):  # a few real iterations first, then one more rollout to regress on
+            trainer.iterate(k)
+        trainer.collect()
+        before = value_losses(trainer)
+        trainer.ppo.update(trainer.storage, trainer.current_lagrange(), trainer.generator)
+        after = value_losses(trainer)
+    finally:
+        env.close()
+    assert after[1] < 0.7 * before[1]  # cost critic on this batch
+    assert after[0] < before[0]  # reward critic on this batch
+
+
+class Recorder:
+    """Passes everything through to the real env and keeps each step's result."""
+
+    def __init__(self, env: Go2Env) -> None:
+        self.env, self.steps = env, []
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def step(self, actions):
+        s = self.env.step(actions)
+        self.steps.append(s)
+        return s
+
+
+def test_time_outs_are_bootstrapped_and_morl_pays_the_weighted_cost():
+    env_cfg = EnvConfig(episode_length_s=0.1)  # 5 policy steps: several time-outs per rollout
+    cfg = make_train_config("morl", cost_weight=0.5, num_envs=8, iterations=2, network=NET, env=env_cfg,
+                            torch_threads=1, physics_threads=1)
+    env = Go2Env(cfg.env, cfg.num_envs, seed=1, num_threads=1)
+    try:
+        rec = Recorder(env)
+        trainer = Trainer(cfg, rec)
+        trainer.collect()
+    finally:
+        env.close()
+    st, gamma = trainer.storage, cfg.ppo.gamma
+    assert st.time_outs.any() and not st.time_outs.all()
+    for t, s in enumerate(rec.steps):
+        to = s.time_out.float()
+        torch.testing.assert_close(st.rewards[t], s.reward - 0.5 * s.cost + gamma * st.reward_values[t] * to)
+        fell = (s.done & ~s.time_out).float()
+        fall_value = cfg.lagrange.fall_cost / (1 - gamma)
+        torch.testing.assert_close(st.costs[t], s.cost + gamma * (st.cost_values[t] * to + fall_value * fell))
+        assert torch.equal(st.dones[t], s.done)
+    assert (trainer.current_lagrange() == 0).all()  # MORL is unconstrained
+
+
+def test_cncp_has_a_multiplier_per_env_and_saferl_one_shared():
+    lagrange = {}
+    for method, extra in (("cncp", {}), ("saferl", {"epsilon": 0.0})):
+        cfg = make_train_config(method, num_envs=8, iterations=3, network=NET, torch_threads=1, physics_threads=1,
+                                **extra)
+        env = Go2Env(cfg.env, cfg.num_envs, seed=2, num_threads=1)
+        try:
+            trainer = Trainer(cfg, env)
+            for k in range(2):
+                trainer.iterate(k)
+        finally:
+            env.close()
+        lagrange[method] = trainer.current_lagrange()
+    cncp = lagrange["cncp"]  # eps_i = i / 7: the strictest env pays most, the loosest (eps 1) nothing
+    assert cncp[0] > 0 and cncp[-1] == 0 and cncp[0] == cncp.max()
+    saferl = lagrange["saferl"]  # eps 0 is violated by any step: one positive multiplier for all envs
+    assert saferl.shape == (8,) and (saferl == saferl[0]).all() and saferl[0] > 0

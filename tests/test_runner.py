@@ -1,0 +1,139 @@
+"""Training runs on the real Go2 task: run directory, resume, checkpoints, policy loading, CLI, config errors."""
+
+import csv
+import shutil
+
+import pytest
+import torch
+
+from quietpaw.cli import main
+from quietpaw.config import ConfigError
+from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint
+from quietpaw.learn.config import CurriculumConfig, NetworkConfig, make_train_config
+from quietpaw.learn.curriculum import gait_reward_scale
+from quietpaw.learn.policy import load_policy
+from quietpaw.learn.runner import COLUMNS, Runner
+
+torch.set_num_threads(1)
+NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
+CLI_SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A 2-iteration CNCP run (checkpoint every iteration) and its Runner."""
+    run_dir = tmp_path_factory.mktemp("runs") / "cncp"
+    runner = Runner.create(make_train_config("cncp", iterations=2, **SMALL), run_dir)
+    runner.learn(progress=False)
+    return run_dir, runner
+
+
+def iterations_in_csv(run_dir) -> list[int]:
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == COLUMNS
+    return [int(r[0]) for r in rows[1:]]
+
+
+def test_resume_continues_at_the_checkpoint_with_identical_optimizer_state(trained, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained[0], run_dir)
+    ckpt = load_checkpoint(run_dir / "last.pt")
+    assert ckpt["iteration"] == 2 and iterations_in_csv(run_dir) == [1, 2]
+    with open(run_dir / "metrics.csv", "a") as f:  # a crash after logging iteration 3, mid-line of 4
+        f.write("3" + ",0" * (len(COLUMNS) - 1) + "\n4,0.5,")
+
+    runner = Runner.resume(run_dir, iterations=3)
+    trainer = runner.setup()
+    assert runner.start_iteration == 2
+    saved_opt, opt = ckpt["trainer"]["ppo"]["optimizer"], trainer.ppo.optimizer.state_dict()
+    assert saved_opt["state"].keys() == opt["state"].keys() and len(opt["state"]) > 0
+    for key, saved in saved_opt["state"].items():
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(saved[name], opt["state"][key][name])
+    assert trainer.ppo.learning_rate == ckpt["trainer"]["ppo"]["learning_rate"]
+    assert torch.equal(trainer.lagrange.lagrange, ckpt["trainer"]["lagrange"]["lagrange"])
+    assert torch.equal(trainer.model.obs_normalizer.mean, ckpt["trainer"]["model"]["obs_normalizer.mean"])
+
+    metrics = runner.learn(progress=False)
+    assert metrics["iteration"] == 3 and metrics["env_steps"] == 3 * 8 * 24
+    assert iterations_in_csv(run_dir) == [1, 2, 3]
+    after = load_checkpoint(run_dir / "last.pt")
+    assert after["iteration"] == 3
+    steps_per_update = 5 * 4  # epochs x minibatches: the optimizer went on from its saved step count
+    first = next(iter(after["trainer"]["ppo"]["optimizer"]["state"].values()))["step"]
+    assert first == next(iter(saved_opt["state"].values()))["step"] + steps_per_update
+    with pytest.raises(ConfigError, match="iterations = 1"):
+        Runner.resume(run_dir, iterations=1)
+
+
+def test_corrupted_checkpoint_gives_a_clear_error_naming_the_file(trained, tmp_path, capsys):
+    run_dir = tmp_path / "broken"
+    shutil.copytree(trained[0], run_dir)
+    data = (run_dir / "last.pt").read_bytes()
+    (run_dir / "last.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="last.pt is corrupted or truncated"):
+        Runner.resume(run_dir)
+    with pytest.raises(CheckpointError, match=str(run_dir / "last.pt")):
+        load_policy(run_dir)
+    code = main(["train", "--method", "cncp", "--run-dir", str(run_dir), "--resume", *CLI_SMALL])
+    assert code == 2
+    assert str(run_dir / "last.pt") in capsys.readouterr().err
+
+
+def test_loaded_policy_acts_like_the_trained_actor(trained):
+    run_dir, runner = trained
+    policy = load_policy(run_dir)
+    model = runner.trainer.model
+    assert policy.method.name == "cncp" and policy.iteration == 2
+    assert policy.num_obs == runner.trainer.env.num_obs and policy.input_dim == policy.num_obs + 1
+    assert model.obs_normalizer.count > 0  # normalization is part of what was saved
+    obs = torch.randn(5, policy.num_obs) * 3
+    eps = torch.tensor([0.0, 0.2, 0.5, 0.8, 1.0])
+    with torch.no_grad():
+        expected = model.distribution(model.obs_normalizer(obs), eps).mean
+    torch.testing.assert_close(policy.act(obs, eps), expected)
+    torch.testing.assert_close(policy.module(obs, eps[:, None]), expected)
+    assert not torch.equal(policy.act(obs, 0.0), policy.act(obs, 1.0))
+    with pytest.raises(ConfigError, match="epsilon"):
+        policy.act(obs, 1.5)
+
+
+def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
+    run_dir = tmp_path / "ppo"
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1", *CLI_SMALL]
+    assert main(args) == 0
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "quietpaw train: error:" in err and "already holds a run" in err and "--force" in err
+    assert main([*args, "--force"]) == 0
+    assert iterations_in_csv(run_dir) == [1]
+    assert main([*args, "--resume", "--seed", "3"]) == 2  # resume with other options is refused
+    assert "seed 3 (saved 0)" in capsys.readouterr().err
+    assert main([*args, "--iterations", "2", "--resume"]) == 0  # extend the run by one iteration
+    assert iterations_in_csv(run_dir) == [1, 2]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(method="cncp", num_envs=0), "num_envs = 0"),
+    (dict(method="saferl", epsilon=1.5), "epsilon = 1.5"),
+    (dict(method="saferl"), "epsilon = None"),
+    (dict(method="cncp", epsilon=0.3), "saferl only"),
+    (dict(method="morl", cost_weight=-1.0), "cost_weight = -1.0"),
+    (dict(method="walk"), "method = 'walk'"),
+    (dict(method="cncp", preset="gpu"), "preset = 'gpu'"),
+])
+def test_bad_config_values_are_named_in_the_error(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        make_train_config(**kwargs)
+
+
+def test_curriculum_decays_gait_rewards_at_a_fraction_of_the_run():
+    cfg = CurriculumConfig(centre_fraction=0.2, width_fraction=0.02, final_scale=0.1)
+    assert gait_reward_scale(cfg, 0, 10000) > 0.999
+    assert gait_reward_scale(cfg, 2000, 10000) == pytest.approx(0.55)  # halfway at the centre
+    assert gait_reward_scale(cfg, 10000, 10000) == pytest.approx(0.1)
+    assert gait_reward_scale(cfg, 200, 1000) == pytest.approx(gait_reward_scale(cfg, 2000, 10000))
+    scales = [gait_reward_scale(cfg, k, 1000) for k in range(1000)]
+    assert all(a >= b for a, b in zip(scales, scales[1:]))
