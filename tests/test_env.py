@@ -196,3 +196,18 @@ def test_bad_config_values_raise_clear_errors():
     env.reset()
     with pytest.raises(ValueError, match=r"\(2, 12\)"):
         env.step(torch.zeros(3, 12))
+
+
+def test_command_curriculum_widens_only_after_good_tracking():
+    cc = C.CommandConfig(curriculum_episodes=4)
+    sampler = C.CommandSampler(cc, np.random.default_rng(0))
+    assert sampler.vx_range == cc.curriculum_start_vx
+    assert sampler.sample(2000)[:, C.VX].max() <= cc.curriculum_start_vx[1]
+    sampler.record_episodes(np.array([0.9, 0.2, 0.3, 0.4]))  # mean 0.45: stays
+    assert sampler.vx_range == cc.curriculum_start_vx
+    sampler.record_episodes(np.array([0.8, 0.75]))
+    sampler.record_episodes(np.array([0.9, 0.7]))  # mean 0.79 over 4 episodes: widens
+    assert sampler.vx_range == (cc.vx[0], cc.curriculum_start_vx[1] + cc.curriculum_step)
+    for _ in range(20):
+        sampler.record_episodes(np.ones(4))
+    assert sampler.vx_range == cc.vx  # never beyond the configured range

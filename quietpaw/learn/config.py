@@ -16,6 +16,7 @@ from typing import Literal
 from quietpaw.config import ConfigError
 from quietpaw.learn import METHOD_NAMES
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.rewards import RewardConfig
 
 PRESET_NAMES = ("cpu", "paper")
 CPU_HIDDEN = (256, 128, 64)  # MLP widths of the cpu preset: 1.65x the end-to-end samples/s of the paper's
@@ -148,7 +149,8 @@ class CurriculumConfig:
 class TrainConfig:
     """One training run. `epsilon` is for saferl only, `cost_weight` for morl only.
 
-    The defaults are the `cpu` preset (see `make_train_config` for `paper`).
+    The defaults are the `cpu` preset's sizes with the reference hyperparameters; build
+    runs with `make_train_config`, which applies a preset (`cpu` or `paper`).
     """
 
     method: str = "cncp"  # one of METHOD_NAMES
@@ -199,8 +201,14 @@ class TrainConfig:
 
 # Changes from the TrainConfig defaults per preset. cpu: sized for 2 cores (timings in
 # docs/training.md); paper: Sec. IV-A (4000 envs, 10k iterations, [512, 256, 128]).
+# The cpu preset also softens the start of learning, which its ~30M samples cannot afford
+# to spend in a flat landscape: with the reference initial action std 1.0 and
+# sigma_neg 0.02, the action-noise penalties make r_pos * exp(r_neg / sigma_neg) about
+# 1e-5 of its maximum, and a reference run learned nothing in 35 iterations (its
+# adaptive learning rate fell to 2e-5). std 0.5 and sigma_neg 0.05 keep the same terms
+# and scales (docs/training.md).
 _PRESETS: dict[str, dict] = {
-    "cpu": {},
+    "cpu": dict(env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05)), ppo=PPOConfig(init_action_std=0.5)),
     "paper": dict(num_envs=4000, iterations=10000, checkpoint_interval=500, network=NetworkConfig()),
 }
 

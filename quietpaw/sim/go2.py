@@ -157,6 +157,20 @@ def build_spec(sim: SimConfig, terrain: str = "flat",
     return spec
 
 
+def use_torque_motors(spec: mujoco.MjSpec) -> None:
+    """Make the PD position actuators of `build_spec` direct torque motors, in place.
+
+    For loops that compute the PD torque themselves, as the real motor drivers do (sim-to-sim,
+    the simulated DDS robot): each actuator keeps its name and joint, ctrl becomes the joint
+    torque (N m), limited to the motor's torque range.
+    """
+    for act in spec.actuators:
+        lo, hi = act.forcerange
+        act.set_to_motor()
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [lo, hi]
+
+
 @dataclass(frozen=True)
 class ModelIndex:
     """Addresses in a compiled model, found by name (never by position)."""

@@ -31,6 +31,13 @@ class CommandConfig:
         only: the noise trade-off is studied on one gait, and it learns fastest on a CPU.
     resample_s: seconds between command resamples (paper framework: 10 s).
     stand_fraction: fraction of resamples that command zero velocity.
+    curriculum: start vx in `curriculum_start_vx` and widen it by `curriculum_step` (m/s)
+        towards `vx` whenever the last `curriculum_episodes` ended episodes tracked their
+        commands with a mean tracking_lin_vel kernel of at least `curriculum_threshold`
+        (of its maximum 1).
+        The framework the paper builds on grows its command ranges the same way: with the
+        full range from the start, most commands are far from what an untrained policy
+        does and the exp tracking kernel gives no gradient.
     """
 
     vx: tuple[float, float] = (-0.5, 2.25)
@@ -43,6 +50,11 @@ class CommandConfig:
     gaits: tuple[str, ...] = ("trot",)
     resample_s: float = 10.0
     stand_fraction: float = 0.05
+    curriculum: bool = True
+    curriculum_start_vx: tuple[float, float] = (-0.5, 1.0)
+    curriculum_step: float = 0.25
+    curriculum_threshold: float = 0.7
+    curriculum_episodes: int = 256
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate", "gait_frequency", "stance_duration", "swing_height", "body_height"):
@@ -58,6 +70,9 @@ class CommandConfig:
             raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; expected some of {list(GAITS)}")
         if self.resample_s <= 0:
             raise ConfigError(f"commands.resample_s must be > 0 s, got {self.resample_s}")
+        lo, hi = self.curriculum_start_vx
+        if self.curriculum and not (self.vx[0] <= lo <= hi <= self.vx[1]):
+            raise ConfigError(f"commands.curriculum_start_vx {self.curriculum_start_vx} must lie within vx {self.vx}")
 
 
 class CommandSampler:
@@ -66,11 +81,27 @@ class CommandSampler:
     def __init__(self, cfg: CommandConfig, rng: np.random.Generator):
         self.cfg, self.rng = cfg, rng
         self.gait_table = np.array([GAITS[g] for g in cfg.gaits])
+        self.vx_range = cfg.curriculum_start_vx if cfg.curriculum else cfg.vx
+        self._tracking_sum, self._episodes = 0.0, 0
+
+    def record_episodes(self, tracking: np.ndarray) -> None:
+        """Curriculum: take the mean tracking kernels (in [0, 1]) of episodes that just ended;
+        every `curriculum_episodes` episodes, widen the vx range one step if they tracked well."""
+        c = self.cfg
+        if not c.curriculum:
+            return
+        self._tracking_sum += float(np.sum(tracking))
+        self._episodes += int(np.size(tracking))
+        if self._episodes >= c.curriculum_episodes:
+            if self._tracking_sum / self._episodes >= c.curriculum_threshold:
+                lo, hi = self.vx_range
+                self.vx_range = (max(c.vx[0], lo - c.curriculum_step), min(c.vx[1], hi + c.curriculum_step))
+            self._tracking_sum, self._episodes = 0.0, 0
 
     def sample(self, k: int) -> np.ndarray:
         c, u = self.cfg, self.rng.uniform
         cmd = np.empty((k, len(COMMAND_NAMES)))
-        for col, rng in ((VX, c.vx), (VY, c.vy), (YAW, c.yaw_rate), (FREQ, c.gait_frequency),
+        for col, rng in ((VX, self.vx_range), (VY, c.vy), (YAW, c.yaw_rate), (FREQ, c.gait_frequency),
                          (DURATION, c.stance_duration), (SWING, c.swing_height), (HEIGHT, c.body_height)):
             cmd[:, col] = u(rng[0], rng[1], size=k)
         cmd[:, PHASE:BOUND + 1] = self.gait_table[self.rng.integers(len(self.gait_table), size=k)]
@@ -78,8 +109,9 @@ class CommandSampler:
         cmd[stand, VX:YAW + 1] = 0.0
         return cmd
 
-    def fixed(self, k: int, vx: float, vy: float = 0.0, yaw_rate: float = 0.0) -> np.ndarray:
-        """Evaluation commands: the given velocity, the gait at the middle of its ranges."""
+    def fixed(self, k: int, vx, vy=0.0, yaw_rate=0.0) -> np.ndarray:
+        """Evaluation commands: the given velocity (numbers or (k,) arrays), the gait at the
+        middle of its ranges."""
         c = self.cfg
         cmd = np.empty((k, len(COMMAND_NAMES)))
         cmd[:, VX], cmd[:, VY], cmd[:, YAW] = vx, vy, yaw_rate

@@ -115,6 +115,7 @@ class Go2Env:
         self.last_substeps: Substeps | None = None
         self.last_impact_speed: np.ndarray | None = None  # (N, S, 4) m/s, for logging and audio
         self.last_substep_cost: np.ndarray | None = None  # (N, S)
+        self.last_state: State | None = None  # state after the last step, before its resets
 
     # -- public API --------------------------------------------------------------------
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -128,11 +129,14 @@ class Go2Env:
             raise ValueError(f"gait reward scale must lie in [0, 1], got {scale}")
         self.gait_scale = float(scale)
 
-    def fix_commands(self, vx: float, vy: float = 0.0, yaw_rate: float = 0.0) -> None:
-        """Hold every environment at this velocity command (evaluation); no resampling."""
-        self._fixed_command = self.commands_sampler.fixed(1, vx, vy, yaw_rate)[0]
+    def fix_commands(self, vx, vy=0.0, yaw_rate=0.0) -> None:
+        """Hold the environments at these velocity commands (evaluation), no resampling; each
+        of vx, vy, yaw_rate is a number or one value per environment (N,)."""
+        n = self.num_envs
+        vx, vy, yaw_rate = (np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for v in (vx, vy, yaw_rate))
+        self._fixed_command = self.commands_sampler.fixed(n, vx, vy, yaw_rate)
         self.commands[:] = self._fixed_command
-        self._set_gait(np.arange(self.num_envs))
+        self._set_gait(np.arange(n))
 
     def step(self, actions: torch.Tensor) -> StepResult:
         cfg = self.cfg
@@ -157,6 +161,7 @@ class Go2Env:
         cost = substep_cost.mean(axis=1)
         self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
         self.last_substeps, self.last_impact_speed, self.last_substep_cost = sub, v_imp, substep_cost
+        self.last_state = st
 
         # -- gait clock --------------------------------------------------------------
         self.clock += self.dt * self.commands[:, C.FREQ]
@@ -215,6 +220,10 @@ class Go2Env:
                   "fall": float(fell[ids].mean())}
             for n in self.reward_names:
                 ep[f"rew/{n}"] = float((self._ep_terms[n][ids] / (steps * self.dt)).mean())
+            if "tracking_lin_vel" in self._ep_terms:  # command curriculum: mean kernel in [0, 1]
+                kernel = self._ep_terms["tracking_lin_vel"][ids] / (steps * self.dt * cfg.rewards.tracking_lin_vel)
+                self.commands_sampler.record_episodes(kernel)
+            ep["curriculum/vx_max"] = self.commands_sampler.vx_range[1]
             info["episode"] = ep
             self.diverged_total += int(diverged.sum())
             self._reset_envs(ids)
@@ -294,7 +303,7 @@ class Go2Env:
         if self._fixed_command is None:
             self._sample_commands(ids)
         else:
-            self.commands[ids] = self._fixed_command
+            self.commands[ids] = self._fixed_command[ids]
             self._set_gait(ids)
 
     def _sample_commands(self, ids: np.ndarray) -> None:

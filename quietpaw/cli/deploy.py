@@ -1,0 +1,49 @@
+"""`quietpaw deploy`: run an exported policy on a Unitree Go2 over DDS (paper Sec. IV-D, hardware)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "deploy", help="run an exported policy on a real (or simulated) Go2 over DDS at 50 Hz",
+        description="Checks DIR, releases the robot's sport mode, ramps slowly to the standing pose, then runs "
+                    "the policy at its control rate. Any fault (tilt, stale state, bad policy output), the space "
+                    "key, remote L2+B and Ctrl-C switch to damping. Keys: w/s vx, a/d vy, q/e yaw rate, x stop "
+                    "moving, +/- epsilon; remote: sticks for velocity, up/down pad for epsilon.")
+    p.add_argument("dir", metavar="DIR", help="exported policy directory (quietpaw export)")
+    p.add_argument("--interface", default="eth0", help="network interface facing the robot (default: eth0)")
+    p.add_argument("--domain-id", type=int, default=0, help="DDS domain (default: 0, the Go2's)")
+    p.add_argument("--epsilon", type=float, help="noise level at start (default: the middle of the policy's range)")
+    p.add_argument("--vx", type=float, default=0.0, help="forward velocity command at start, m/s (default: 0)")
+    p.add_argument("--max-vx", type=float, default=1.5, help="vx at full stick, and its limit, m/s (default: 1.5)")
+    p.add_argument("--duration", type=float, help="stop into damping after this many seconds (default: Ctrl-C)")
+    p.add_argument("--ramp", type=float, default=3.0, help="seconds to ramp to the standing pose (default: 3)")
+    p.add_argument("--stand-down", type=float, default=3.0,
+                   help="seconds the sport mode gets to lie down before it is released (default: 3)")
+    p.add_argument("--log", metavar="PATH", help="write a CSV log of the control loop")
+    p.add_argument("--no-keyboard", action="store_true", help="do not read keys from the terminal")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from quietpaw.deploy.go2_bridge import BridgeConfig, BridgeError, run_deploy
+    from quietpaw.deploy.safety import SafetyConfig
+
+    cfg = BridgeConfig(interface=args.interface, domain_id=args.domain_id, epsilon=args.epsilon, vx=args.vx,
+                       max_vx=args.max_vx, duration_s=args.duration, stand_down_s=args.stand_down,
+                       safety=SafetyConfig(ramp_s=args.ramp))
+    try:
+        result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard)
+    except BridgeError as exc:
+        print(f"quietpaw deploy: {exc}", file=sys.stderr)
+        return 1
+    if args.log:
+        result.write_log(args.log)
+    for t, mode, why in result.events:
+        print(f"{t:8.2f} s  {mode:8s} {why}")
+    print(f"{result.commands_sent} commands sent; robot left in damping ({result.final_reason})")
+    return 0 if result.final_reason in ("end of run", "operator interrupt (Ctrl-C)") else 1

@@ -1,0 +1,54 @@
+"""`quietpaw eval`: roll trained runs out on the paper's evaluation grid (Sec. IV-B, C) into eval.csv."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "eval", help="evaluate trained runs per epsilon and target speed (eval.csv for `quietpaw report`)",
+        description="Roll every RUN out on the (epsilon, vx) grid with deterministic actions and no domain "
+                    "randomization, and write DIR/eval.csv (one row per run, epsilon and vx) and DIR/summary.json. "
+                    "Unconditioned runs are evaluated at their own epsilon (saferl) or at none (morl, ppo).")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="training run directory (holds last.pt / best.pt)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--terrain", choices=("flat", "rough"),
+                   help="evaluation ground (default: each run's training terrain)")
+    p.add_argument("--epsilons", type=float, nargs="*", metavar="EPS",
+                   help="constraint levels in [0, 1] for conditioned runs (default: 0 0.1 0.2 0.3 0.4 0.6 0.8 1)")
+    p.add_argument("--speeds", type=float, nargs="*", metavar="VX",
+                   help="target forward speeds, m/s (default: 0.5 0.75 ... 2.25)")
+    p.add_argument("--episodes", type=int, default=4, metavar="K", help="episodes per cell (default: 4)")
+    p.add_argument("--duration", type=float, metavar="S", help="episode length, s (default: the run's, 20 s)")
+    p.add_argument("--settle", type=float, default=2.0, metavar="S",
+                   help="tracking error is averaged after this time into the episode, s (default: 2)")
+    p.add_argument("--checkpoint", choices=("best", "last"), default="last",
+                   help="which checkpoint of each run (default: last)")
+    p.add_argument("--no-audio", action="store_true", help="skip the simulated-microphone dB proxy")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed of the initial states (default: 0)")
+    p.add_argument("--torch-threads", type=int, default=2, metavar="N", help="torch threads (default: 2)")
+    p.add_argument("--physics-threads", type=int, default=2, metavar="N", help="simulation threads (default: 2)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing DIR/eval.csv")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from quietpaw.evaluate.rollout_grid import DEFAULT_SPEEDS, GridConfig, evaluate_runs
+
+    if args.torch_threads < 1:
+        raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
+    torch.set_num_threads(args.torch_threads)
+    grid = GridConfig(
+        epsilons=None if args.epsilons is None else tuple(args.epsilons),
+        speeds=DEFAULT_SPEEDS if args.speeds is None else tuple(args.speeds),
+        terrain=args.terrain, episodes=args.episodes, duration_s=args.duration, settle_s=args.settle,
+        checkpoint=args.checkpoint, audio=not args.no_audio, seed=args.seed, physics_threads=args.physics_threads)
+    result = evaluate_runs(args.runs, args.out, grid, force=args.force, progress=not args.no_progress,
+                           on_warning=lambda text: print(f"quietpaw eval: warning: {text}", file=sys.stderr))
+    print(f"wrote {result.csv_path} ({len(result.rows)} rows) and {result.summary_path}")
+    return 0

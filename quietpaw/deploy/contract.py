@@ -1,0 +1,325 @@
+"""The export contract of the deployed policy (paper Sec. IV-D; SPEC Sec. 5): reading and checking an
+exported directory (`policy.onnx` + `policy.json`) and running it from measured robot state.
+
+Every client (sim-to-sim, the Go2 bridge) goes through `load_exported`, which refuses, before
+anything can move, a JSON of another format version, a missing or unknown joint name, observation
+sizes that do not add up, ONNX shapes that do not match the JSON, and a policy whose output is not
+finite on the nominal standing observation. `ExportedPolicy.step` then builds the observation in
+the contract's order (raw SI values; every scaling is inside the graph), runs the graph, checks
+its output and returns joint targets `default + action_scale * action`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quietpaw.config import ConfigError
+
+FORMAT = "quietpaw-policy/1"
+SCHEMA_PATH = Path(__file__).with_name("schema") / "policy.schema.json"
+ONNX_FILE, JSON_FILE = "policy.onnx", "policy.json"
+GO2_JOINTS = tuple(f"{leg}_{part}_joint" for leg in ("FL", "FR", "RL", "RR") for part in ("hip", "thigh", "calf"))
+# Sizes of the fixed-size observation terms; `command` has len(command_names), `epsilon` 1 or 10.
+TERM_SIZES = {"base_lin_vel": 3, "base_ang_vel": 3, "projected_gravity": 3, "joint_pos": 12, "joint_vel": 12,
+              "last_action": 12, "gait_clock": 4}
+EPSILON_SIZES = (1, 10)
+VELOCITY_COMMANDS = ("vx", "vy", "yaw_rate")
+
+
+class ContractError(ConfigError):
+    """An exported policy breaks the contract; nothing may be sent to a robot."""
+
+
+class PolicyOutputError(ContractError):
+    """The policy produced a non-finite action."""
+
+
+@dataclass(frozen=True)
+class PolicyContract:
+    """policy.json as typed values (arrays in action order; units in the schema)."""
+
+    method: str
+    joint_names: tuple[str, ...]
+    default_joint_pos: np.ndarray  # (12,) rad
+    action_scale: np.ndarray  # (12,) rad per unit action
+    action_clip: float
+    kp: np.ndarray  # (12,) N m / rad
+    kd: np.ndarray  # (12,) N m s / rad
+    torque_limits: np.ndarray  # (12,) N m
+    joint_limits: np.ndarray  # (12, 2) rad
+    control_dt: float  # s
+    observation: tuple[tuple[str, int], ...]
+    history_length: int
+    command_names: tuple[str, ...]
+    command_defaults: np.ndarray
+    gait_frequency_hz: float
+    foot_phase_offsets: np.ndarray  # (4,) FL, FR, RL, RR
+    epsilon_range: tuple[float, float] | None
+    noise_cost: dict
+
+    @property
+    def frame_dim(self) -> int:
+        return sum(size for _, size in self.observation)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.history_length * self.frame_dim
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.observation)
+
+    @property
+    def epsilon_copies(self) -> int:
+        return dict(self.observation).get("epsilon", 0)
+
+    def check_epsilon(self, epsilon: float | None) -> float | None:
+        """`epsilon` if the policy takes it and it lies in the range; the middle of the range for
+        None; ContractError otherwise (bad input stops before the robot moves)."""
+        if self.epsilon_range is None:
+            if epsilon is not None:
+                raise ContractError(f"epsilon = {epsilon}: this {self.method} policy has no epsilon input")
+            return None
+        lo, hi = self.epsilon_range
+        if epsilon is None:
+            return (lo + hi) / 2
+        if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and lo <= epsilon <= hi):
+            raise ContractError(f"epsilon = {epsilon!r}: expected a number in the policy's range [{lo}, {hi}]")
+        return float(epsilon)
+
+    def clamp_epsilon(self, epsilon: float) -> float | None:
+        """A live epsilon change, clamped to the range (None for a policy without epsilon)."""
+        if self.epsilon_range is None:
+            return None
+        return float(np.clip(epsilon, *self.epsilon_range))
+
+    def command(self, vx: float = 0.0, vy: float = 0.0, yaw_rate: float = 0.0) -> np.ndarray:
+        """The command vector: the defaults with the velocity command set."""
+        cmd = self.command_defaults.copy()
+        for name, value in zip(VELOCITY_COMMANDS, (vx, vy, yaw_rate)):
+            cmd[self.command_names.index(name)] = value
+        return cmd
+
+    def order_of(self, names) -> np.ndarray:
+        """For each name in `names` (another joint ordering), its index in the action order."""
+        missing = [n for n in names if n not in self.joint_names]
+        if missing:
+            raise ContractError(f"joint(s) {missing} are not among the policy's joint_names {list(self.joint_names)}")
+        return np.array([self.joint_names.index(n) for n in names])
+
+
+def _schema_errors(data: dict) -> list[str]:
+    try:
+        import jsonschema
+    except ImportError as exc:
+        raise ContractError("checking policy.json needs the jsonschema package (pip install jsonschema)") from exc
+    schema = json.loads(SCHEMA_PATH.read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    return [f"{'/'.join(map(str, e.absolute_path)) or '(top)'}: {e.message}"
+            for e in sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.absolute_path)))]
+
+
+def validate_metadata(data: dict, source: str = "policy.json") -> PolicyContract:
+    """Check `data` (the parsed policy.json) against the contract; the typed contract, or
+    ContractError naming the bad value and what was expected."""
+    if not isinstance(data, dict):
+        raise ContractError(f"{source}: expected a JSON object, got {type(data).__name__}")
+    if data.get("format") != FORMAT:
+        raise ContractError(f"{source}: format {data.get('format')!r} is not supported; expected {FORMAT!r}")
+    names = data.get("joint_names")
+    if isinstance(names, list):
+        missing = [n for n in GO2_JOINTS if n not in names]
+        unknown = [n for n in names if n not in GO2_JOINTS]
+        if missing or unknown:
+            raise ContractError(f"{source}: joint_names lacks {missing} and has unknown {unknown}; expected the 12 "
+                                f"Go2 joints {list(GO2_JOINTS)} in action order")
+    errors = _schema_errors(data)
+    if errors:
+        raise ContractError(f"{source} does not match the schema: " + "; ".join(errors[:5]))
+
+    commands = tuple(data["command_names"])
+    if len(data["command_defaults"]) != len(commands):
+        raise ContractError(f"{source}: {len(data['command_defaults'])} command_defaults for {len(commands)} "
+                            f"command_names")
+    absent = [n for n in VELOCITY_COMMANDS if n not in commands]
+    if absent:
+        raise ContractError(f"{source}: command_names lacks {absent}; expected {list(VELOCITY_COMMANDS)} among them")
+    sizes = {**TERM_SIZES, "command": len(commands)}
+    seen = set()
+    for term in data["observation"]:
+        name, size = term["name"], term["size"]
+        if name in seen:
+            raise ContractError(f"{source}: observation term {name!r} appears twice")
+        seen.add(name)
+        expected = EPSILON_SIZES if name == "epsilon" else (sizes[name],)
+        if size not in expected:
+            raise ContractError(f"{source}: observation term {name!r} has size {size}; expected "
+                                f"{' or '.join(map(str, expected))}")
+    eps_range = data["epsilon_range"]
+    if ("epsilon" in seen) != (eps_range is not None):
+        raise ContractError(f"{source}: epsilon_range {eps_range!r} does not match the observation "
+                            f"({'with' if 'epsilon' in seen else 'without'} an epsilon term)")
+    if eps_range is not None and eps_range[0] > eps_range[1]:
+        raise ContractError(f"{source}: epsilon_range {eps_range}: low exceeds high")
+    limits = np.array(data["joint_limits"], dtype=np.float64)
+    default = np.array(data["default_joint_pos"], dtype=np.float64)
+    inside = (limits[:, 0] <= default) & (default <= limits[:, 1])
+    if not ((limits[:, 0] < limits[:, 1]).all() and inside.all()):
+        raise ContractError(f"{source}: default_joint_pos {default.tolist()} must lie inside joint_limits "
+                            f"{limits.tolist()} (lower < upper)")
+    gait = data["gait"]
+    return PolicyContract(
+        method=data["method"], joint_names=tuple(names), default_joint_pos=default,
+        action_scale=np.array(data["action_scale"], dtype=np.float64), action_clip=float(data["action_clip"]),
+        kp=np.array(data["kp"], dtype=np.float64), kd=np.array(data["kd"], dtype=np.float64),
+        torque_limits=np.array(data["torque_limits"], dtype=np.float64), joint_limits=limits,
+        control_dt=float(data["control_dt"]),
+        observation=tuple((t["name"], int(t["size"])) for t in data["observation"]),
+        history_length=int(data["history_length"]), command_names=commands,
+        command_defaults=np.array(data["command_defaults"], dtype=np.float64),
+        gait_frequency_hz=float(gait["frequency_hz"]),
+        foot_phase_offsets=np.array(gait["foot_phase_offsets"], dtype=np.float64),
+        epsilon_range=None if eps_range is None else (float(eps_range[0]), float(eps_range[1])),
+        noise_cost=dict(data["noise_cost"]),
+    )
+
+
+def load_contract(directory: str | os.PathLike) -> PolicyContract:
+    """The checked policy.json of an exported directory."""
+    path = Path(directory) / JSON_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist: expected an exported policy directory "
+                                f"(quietpaw export RUN --out DIR)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ContractError(f"{path} is not valid JSON: {exc}") from exc
+    return validate_metadata(data, str(path))
+
+
+@dataclass
+class Measured:
+    """What the robot (or a simulator) measures, joints in the policy's action order.
+
+    joint_pos (rad, absolute), joint_vel (rad/s), base_ang_vel (rad/s, body frame),
+    projected_gravity (unit vector, body frame), base_lin_vel (m/s, body frame; only a
+    simulator has it).
+    """
+
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    base_ang_vel: np.ndarray
+    projected_gravity: np.ndarray
+    base_lin_vel: np.ndarray | None = None
+
+
+def projected_gravity(quat_wxyz: np.ndarray) -> np.ndarray:
+    """The gravity direction (0, 0, -1) in the body frame of orientation `quat_wxyz`."""
+    w, x, y, z = quat_wxyz
+    return np.array([-2 * (x * z - w * y), -2 * (y * z + w * x), -(1 - 2 * (x * x + y * y))])
+
+
+class ExportedPolicy:
+    """policy.onnx under its contract: observations in, checked joint targets out."""
+
+    def __init__(self, contract: PolicyContract, session, directory: Path) -> None:
+        self.contract, self.session, self.directory = contract, session, directory
+        self._history: deque[np.ndarray] = deque(maxlen=contract.history_length)
+        self.last_action = np.zeros(12)
+
+    def reset(self) -> None:
+        """Start an episode: no history, last action zero."""
+        self._history.clear()
+        self.last_action = np.zeros(12)
+
+    def gait_clock(self, t: float) -> np.ndarray:
+        """sin(2 pi phase_i), phase_i = (t f + offset_i) mod 1, t the time since start (s)."""
+        c = self.contract
+        return np.sin(2 * np.pi * ((t * c.gait_frequency_hz + c.foot_phase_offsets) % 1.0))
+
+    def observation(self, t: float, measured: Measured, command: np.ndarray, epsilon: float | None) -> np.ndarray:
+        """The graph's input (1, obs_dim) float32: this frame appended to the history, oldest first."""
+        c = self.contract
+        values = {"base_ang_vel": measured.base_ang_vel, "projected_gravity": measured.projected_gravity,
+                  "command": command, "joint_pos": measured.joint_pos - c.default_joint_pos,
+                  "joint_vel": measured.joint_vel, "last_action": self.last_action, "gait_clock": self.gait_clock(t),
+                  "base_lin_vel": measured.base_lin_vel}
+        if c.epsilon_copies:
+            values["epsilon"] = np.full(c.epsilon_copies, epsilon)
+        parts = []
+        for name, size in c.observation:
+            v = values[name]
+            if v is None:
+                raise ContractError(f"observation term {name!r} is not measured here")
+            v = np.asarray(v, dtype=np.float64).reshape(-1)
+            if v.size != size:
+                raise ContractError(f"observation term {name!r}: got {v.size} values, expected {size}")
+            parts.append(v)
+        frame = np.concatenate(parts)
+        if not self._history:
+            self._history.extend([frame] * c.history_length)
+        else:
+            self._history.append(frame)
+        return np.concatenate(self._history)[None].astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (B, 12) for observations (B, obs_dim); PolicyOutputError if any is not finite."""
+        actions = self.session.run(["actions"], {"obs": np.asarray(obs, dtype=np.float32)})[0].astype(np.float64)
+        if not np.isfinite(actions).all():
+            raise PolicyOutputError(f"policy {self.directory} produced non-finite actions {actions.tolist()}")
+        return actions
+
+    def step(self, t: float, measured: Measured, command: np.ndarray, epsilon: float | None) -> np.ndarray:
+        """One policy step: joint targets (12,) in action order, rad."""
+        action = self.act(self.observation(t, measured, command, epsilon))[0]
+        self.last_action = action
+        return self.contract.default_joint_pos + self.contract.action_scale * action
+
+    def nominal(self) -> Measured:
+        """The standing robot at rest in the default pose."""
+        zeros = np.zeros(3)
+        return Measured(self.contract.default_joint_pos.copy(), np.zeros(12), zeros, np.array([0.0, 0.0, -1.0]), zeros)
+
+
+def _check_onnx_shapes(session, contract: PolicyContract, path: Path) -> None:
+    inputs, outputs = session.get_inputs(), session.get_outputs()
+    if [i.name for i in inputs] != ["obs"] or [o.name for o in outputs] != ["actions"]:
+        raise ContractError(f"{path}: inputs {[i.name for i in inputs]} and outputs {[o.name for o in outputs]}; "
+                            f"expected one input 'obs' and one output 'actions'")
+    for tensor, width in ((inputs[0], contract.obs_dim), (outputs[0], 12)):
+        shape = tensor.shape
+        if tensor.type != "tensor(float)" or len(shape) != 2 or shape[1] != width:
+            raise ContractError(f"{path}: {tensor.name} is {tensor.type} {shape}; expected float32 [batch, {width}] "
+                                f"(obs width from policy.json: {contract.history_length} x {contract.frame_dim})")
+
+
+def load_exported(directory: str | os.PathLike) -> ExportedPolicy:
+    """Load and check an exported policy directory; ContractError before anything can move."""
+    import onnxruntime as ort
+
+    directory = Path(directory)
+    contract = load_contract(directory)
+    path = directory / ONNX_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist")
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
+        raise ContractError(f"{path} is not a loadable ONNX model: {exc}") from exc
+    _check_onnx_shapes(session, contract, path)
+    policy = ExportedPolicy(contract, session, directory)
+    eps_values = [None] if contract.epsilon_range is None else sorted(set(contract.epsilon_range))
+    for eps in eps_values:  # a dry run on the nominal standing observation
+        policy.reset()
+        policy.step(0.0, policy.nominal(), contract.command(), eps)
+    policy.reset()
+    return policy

@@ -1,0 +1,146 @@
+"""Policy export of the paper's deployment (Sec. IV-D; SPEC Sec. 5): a checkpoint as `policy.onnx`
+(normalization, epsilon conditioning and action clipping inside the graph) plus `policy.json`
+(everything a deploy program needs; the contract of `quietpaw.deploy.contract`).
+
+The graph takes `obs` = [actor observation (raw SI, `env.obs_layout`), epsilon copies] as float32
+[batch, obs_dim] and returns `actions` float32 [batch, 12]: the deterministic actor output
+clipped to +- clip_actions. The epsilon copies (1, or 10 for R&C) enter the actor as given, so
+an R&C client must repeat epsilon itself, as in training.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from quietpaw.config import atomic_write_bytes, save_json, to_dict
+from quietpaw.deploy.contract import FORMAT, JSON_FILE, ONNX_FILE, ContractError, load_exported, validate_metadata
+from quietpaw.learn.policy import LoadedPolicy, load_policy
+from quietpaw.sim import go2
+from quietpaw.task import gait
+from quietpaw.task.commands import COMMAND_NAMES, CommandSampler, PHASE, OFFSET, BOUND, FREQ
+
+CHECKPOINT_NAMES = ("best", "last")
+EXPORT_TOLERANCE = 1e-4  # max |onnxruntime - torch| accepted by the post-export check
+
+
+class ExportGraph(nn.Module):
+    """obs [B, num_obs + copies] -> clipped deterministic actions [B, 12]."""
+
+    def __init__(self, policy: LoadedPolicy) -> None:
+        super().__init__()
+        self.normalizer = policy.normalizer
+        self.actor = policy.actor
+        self.num_obs = policy.num_obs
+        self.clip = float(policy.config.env.clip_actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([self.normalizer(obs[:, :self.num_obs]), obs[:, self.num_obs:]], dim=1)
+        return self.actor(x).clamp(-self.clip, self.clip)
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    onnx_path: Path
+    json_path: Path
+    max_abs_error: float  # onnxruntime vs torch on random observations
+
+
+def resolve_checkpoint(run: str | os.PathLike, checkpoint: str = "best") -> Path:
+    """The checkpoint file: RUN/best.pt, RUN/last.pt, or the path `checkpoint` (as given, or inside RUN)."""
+    run = Path(run)
+    if checkpoint in CHECKPOINT_NAMES:
+        path = run / f"{checkpoint}.pt"
+    else:
+        path = Path(checkpoint)
+        if not path.is_file() and (run / checkpoint).is_file():
+            path = run / checkpoint
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist (--checkpoint: 'best', 'last' or a .pt file)")
+    return path
+
+
+def policy_metadata(policy: LoadedPolicy) -> dict:
+    """policy.json for `policy` (see the schema in quietpaw/deploy/schema/policy.schema.json)."""
+    env = policy.config.env
+    copies = policy.method.conditioning.actor_copies
+    scale = np.full(12, env.action_scale)
+    scale[0::3] *= env.hip_scale  # hips, as in Go2Env
+    defaults = CommandSampler(env.commands, np.random.default_rng(0)).fixed(1, 0.0)[0]
+    offsets = gait.foot_offsets(defaults[None, PHASE], defaults[None, OFFSET], defaults[None, BOUND])[0]
+    spec = go2.load_spec(env.sim.scene)
+    observation = [{"name": n, "size": s} for n, s in policy.obs_layout]
+    if copies:
+        observation.append({"name": "epsilon", "size": copies})
+    return {
+        "format": FORMAT,
+        "method": policy.method.name,
+        "joint_names": list(go2.JOINT_NAMES),
+        "default_joint_pos": go2.DEFAULT_JOINT_POS.tolist(),
+        "action_scale": scale.tolist(),
+        "action_clip": float(env.clip_actions),
+        "kp": [float(env.sim.kp)] * 12,
+        "kd": [float(env.sim.kd)] * 12,
+        "torque_limits": [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES],
+        "joint_limits": [[float(v) for v in spec.joint(n).range] for n in go2.JOINT_NAMES],
+        "control_dt": float(policy.dt),
+        "observation": observation,
+        "history_length": 1,
+        "command_names": list(COMMAND_NAMES),
+        "command_defaults": defaults.tolist(),
+        "gait": {"frequency_hz": float(defaults[FREQ]), "foot_phase_offsets": offsets.tolist()},
+        "epsilon_range": [0.0, 1.0] if copies else None,
+        "noise_cost": to_dict(env.cost),
+        "source": {"checkpoint": policy.path.name, "iteration": policy.iteration},
+    }
+
+
+def random_observations(policy: LoadedPolicy, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """`n` raw observations spread like the training data (normalizer mean +- 2 std) and
+    epsilons in [0, 1]: (obs [n, num_obs], eps [n, 1])."""
+    g = torch.Generator().manual_seed(seed)
+    norm = policy.normalizer
+    obs = norm.mean + norm.var.sqrt() * 2 * (torch.rand(n, policy.num_obs, generator=g) * 2 - 1)
+    return obs.float(), torch.rand(n, 1, generator=g)
+
+
+def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportResult:
+    """Write OUT/policy.onnx and OUT/policy.json, then reload them through the contract and check
+    that onnxruntime reproduces the torch policy (ContractError above EXPORT_TOLERANCE)."""
+    out_dir = Path(out_dir)
+    graph = ExportGraph(policy).eval()
+    for name, value in graph.state_dict().items():
+        if value.is_floating_point() and not torch.isfinite(value).all():
+            raise ContractError(f"checkpoint {policy.path} has non-finite values in {name}; refusing to export")
+    metadata = policy_metadata(policy)
+    validate_metadata(metadata, "generated metadata")
+    copies = policy.method.conditioning.actor_copies
+    obs, eps = random_observations(policy, 256)
+    full = torch.cat([obs, eps.expand(-1, copies)], dim=1)
+    buffer = io.BytesIO()
+    with torch.no_grad(), warnings.catch_warnings():
+        # the TorchScript exporter (dynamo=False) is chosen on purpose: it matches onnxruntime to ~1e-7
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(graph, (full[:1],), buffer, input_names=["obs"], output_names=["actions"],
+                          dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
+        expected = policy.act(obs, eps[:, 0]).clamp(-graph.clip, graph.clip).numpy()
+    atomic_write_bytes(out_dir / ONNX_FILE, buffer.getvalue())
+    save_json(out_dir / JSON_FILE, metadata)
+    exported = load_exported(out_dir)
+    error = float(np.abs(exported.act(full.numpy()) - expected).max())
+    if error > EXPORT_TOLERANCE:
+        raise ContractError(f"{out_dir / ONNX_FILE} differs from the torch policy by {error:.3g} "
+                            f"(> {EXPORT_TOLERANCE}); the export is not trustworthy")
+    return ExportResult(out_dir / ONNX_FILE, out_dir / JSON_FILE, error)
+
+
+def export_run(run: str | os.PathLike, out_dir: str | os.PathLike, checkpoint: str = "best") -> ExportResult:
+    """Export checkpoint `checkpoint` ('best', 'last' or a .pt path) of run directory `run`."""
+    return export_policy(load_policy(resolve_checkpoint(run, checkpoint)), out_dir)

@@ -1,0 +1,460 @@
+"""The real-robot deployment of the paper (Sec. IV-D, hardware set-up; SPEC Sec. 5): the exported policy on
+a Unitree Go2 over DDS at 50 Hz, epsilon adjustable live.
+
+`rt/lowstate` in, `rt/lowcmd` out (CRC on every command), motors mapped to the policy's joints by
+name (the robot's order is FR, FL, RR, RL), the built-in sport mode stood down and released first
+through the motion-switcher service, the policy's Kp/Kd sent with every command.
+
+Order of a run, safety first: the exported directory is checked (`load_exported`) and the
+epsilon and velocity commands are validated before DDS is even opened, so bad input never sends a
+command. Then: wait for fresh state, release sport mode, ramp slowly from the measured pose to the
+standing pose, hold it, hand over to the policy. Every tick the watchdog (stale or frozen state),
+the tilt detector and the policy's output are checked; any fault, the operator's stop (space key,
+remote L2+B), Ctrl-C and the end of the run switch to damping (kp 0, kd > 0), which is latched
+and sent for `exit_damping_s` before the program exits.
+
+Operator inputs: velocity = the command given at start, plus keyboard steps (w/s vx +-0.1 m/s,
+a/d vy +-0.1 m/s, q/e yaw rate +-0.2 rad/s, x zero), plus the remote's sticks (left stick:
+forward vx, sideways vy; right stick sideways: yaw rate; full deflection = max_vx, max_vy,
+max_yaw_rate), clipped to those maxima. Epsilon: keys +/- and the remote's up/down pad, by
+epsilon_step, clamped to the policy's range.
+"""
+
+from __future__ import annotations
+
+import csv
+import enum
+import io
+import json
+import math
+import os
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from quietpaw.config import ConfigError, atomic_write_bytes
+from quietpaw.deploy.contract import (ContractError, ExportedPolicy, Measured, PolicyOutputError, load_exported,
+                                     projected_gravity)
+from quietpaw.deploy.safety import JointCommand, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+
+if TYPE_CHECKING:
+    from quietpaw.deploy.go2_msgs import Remote  # needs cyclonedds, imported where DDS is used
+
+
+class BridgeError(RuntimeError):
+    """The robot cannot be reached or does not answer as the protocol requires."""
+
+
+@dataclass
+class BridgeConfig:
+    """One deploy run.
+
+    interface: network interface facing the robot (eth0 on the Go2's wired network; lo for the
+        simulated robot).  domain_id: DDS domain (the Go2 uses 0).
+    epsilon: start value; None: the middle of the policy's range.  epsilon_step: per key press.
+    vx, vy, yaw_rate: start velocity command (m/s, m/s, rad/s).
+    max_vx, max_vy, max_yaw_rate: command limits, reached at full stick deflection.
+    duration_s: stop (into damping) after this long in the control loop; None: until Ctrl-C.
+    state_timeout_s: wait this long for the first rt/lowstate (s).
+    rpc_timeout_s: wait this long for each motion-switcher / sport answer (s).
+    stand_down_s: time the sport mode is given to lie the robot down before it is released (s).
+    """
+
+    interface: str = "eth0"
+    domain_id: int = 0
+    epsilon: float | None = None
+    epsilon_step: float = 0.1
+    vx: float = 0.0
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+    max_vx: float = 1.5
+    max_vy: float = 0.5
+    max_yaw_rate: float = 1.0
+    duration_s: float | None = None
+    state_timeout_s: float = 3.0
+    rpc_timeout_s: float = 2.0
+    stand_down_s: float = 3.0
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("vx", "vy", "yaw_rate"):
+            limit = getattr(self, f"max_{name}")
+            if not (math.isfinite(getattr(self, name)) and abs(getattr(self, name)) <= limit):
+                raise ConfigError(f"{name} = {getattr(self, name)}: expected a number within +-{limit} (max_{name})")
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ConfigError(f"duration_s must be > 0 s or None, got {self.duration_s}")
+
+
+class Mode(str, enum.Enum):
+    RAMP = "ramp"
+    STAND = "stand"
+    POLICY = "policy"
+    DAMPING = "damping"
+
+
+@dataclass
+class RobotState:
+    """One rt/lowstate sample, joints in the policy's action order."""
+
+    q: np.ndarray  # rad
+    dq: np.ndarray  # rad/s
+    quat: np.ndarray  # IMU orientation, w x y z
+    gyro: np.ndarray  # rad/s, body frame
+    remote: "Remote"
+    tick: int  # the robot's millisecond counter
+    received: float  # monotonic time of reception (s)
+
+
+STICK_DEADZONE = 0.05  # stick deflections below this are read as zero (a resting stick is not exactly 0)
+KEY_STEPS = {"w": (0, 0.1), "s": (0, -0.1), "a": (1, 0.1), "d": (1, -0.1), "q": (2, 0.2), "e": (2, -0.2)}
+
+
+class Go2Controller:
+    """The 50 Hz decision without transport: latest robot state in, joint command out."""
+
+    def __init__(self, policy: ExportedPolicy, cfg: BridgeConfig) -> None:
+        c = policy.contract
+        if "base_lin_vel" in c.term_names:
+            raise ContractError("the policy observes base_lin_vel, which the Go2's low-level state does not "
+                                "provide; deploy a policy without it")
+        self.policy, self.cfg, self.contract = policy, cfg, c
+        self.epsilon = c.check_epsilon(cfg.epsilon)
+        self.base_velocity = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])
+        self.stick_velocity = np.zeros(3)
+        self.max_velocity = np.array([cfg.max_vx, cfg.max_vy, cfg.max_yaw_rate])
+        self.mode, self.reason = Mode.RAMP, ""
+        self.events: list[tuple[float, str, str]] = []  # (time, mode entered, why)
+        self.watchdog = Watchdog(cfg.safety.stale_s)
+        self._mode_start: float | None = None
+        self._ramp: StandRamp | None = None
+        self._keys: frozenset[str] = frozenset()
+        self.last_tilt = 0.0
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The velocity command (vx, vy, yaw rate) now in force."""
+        return np.clip(self.base_velocity + self.stick_velocity, -self.max_velocity, self.max_velocity)
+
+    def damp(self, now: float, reason: str) -> None:
+        """Latch damping mode (no way back within this run)."""
+        if self.mode is not Mode.DAMPING:
+            self._enter(Mode.DAMPING, now, reason)
+
+    def _enter(self, mode: Mode, now: float, reason: str) -> None:
+        self.mode, self.reason, self._mode_start = mode, reason, now
+        self.events.append((now, mode.value, reason))
+
+    def _step_epsilon(self, delta: float) -> None:
+        if self.epsilon is not None:
+            self.epsilon = self.contract.clamp_epsilon(self.epsilon + delta)
+
+    def on_key(self, key: str, now: float) -> None:
+        """A key from the keyboard (see the module docstring)."""
+        if key == " ":
+            self.damp(now, "operator stop (space key)")
+        elif key in KEY_STEPS:
+            axis, step = KEY_STEPS[key]
+            self.base_velocity[axis] = np.clip(self.base_velocity[axis] + step, -self.max_velocity[axis],
+                                               self.max_velocity[axis])
+        elif key == "x":
+            self.base_velocity[:] = 0.0
+        elif key in ("+", "="):
+            self._step_epsilon(self.cfg.epsilon_step)
+        elif key == "-":
+            self._step_epsilon(-self.cfg.epsilon_step)
+
+    def on_remote(self, remote, now: float) -> None:
+        """The wireless remote's sticks (dead zone STICK_DEADZONE) and keys (pressed edges for the pad)."""
+        sticks = np.array([remote.ly, -remote.lx, -remote.rx])
+        self.stick_velocity = np.where(np.abs(sticks) < STICK_DEADZONE, 0.0, sticks) * self.max_velocity
+        pressed = remote.keys - self._keys
+        self._keys = remote.keys
+        if {"L2", "B"} <= remote.keys:
+            self.damp(now, "operator stop (remote L2+B)")
+        if "up" in pressed:
+            self._step_epsilon(self.cfg.epsilon_step)
+        if "down" in pressed:
+            self._step_epsilon(-self.cfg.epsilon_step)
+
+    def tick(self, state: RobotState, now: float) -> JointCommand:
+        """The command for this control period, given the newest state."""
+        c, safety = self.contract, self.cfg.safety
+        self.watchdog.feed(state.tick, state.received)
+        self.on_remote(state.remote, now)
+        gravity = projected_gravity(state.quat)
+        self.last_tilt = tilt(gravity)
+        if self.mode is not Mode.DAMPING:
+            if self.watchdog.stale(now):
+                self.damp(now, f"stale state: newest rt/lowstate is {self.watchdog.age(now) * 1e3:.0f} ms old "
+                               f"(limit {safety.stale_s * 1e3:.0f} ms)")
+            elif self.last_tilt > safety.max_tilt:
+                self.damp(now, f"fall: trunk tilt {self.last_tilt:.2f} rad exceeds {safety.max_tilt:.2f} rad")
+        if self.mode is Mode.DAMPING:
+            return JointCommand.damping(np.nan_to_num(state.q), safety.damping_kd)
+        if self._mode_start is None:
+            self._enter(Mode.RAMP, now, "start")
+            self._ramp = StandRamp(state.q, c.default_joint_pos, safety.ramp_s)
+        elapsed = now - self._mode_start
+        if self.mode is Mode.RAMP:
+            targets = self._ramp(elapsed)
+            if self._ramp.done(elapsed):
+                self._enter(Mode.STAND, now, "ramp done")
+        elif self.mode is Mode.STAND:
+            targets = c.default_joint_pos
+            if elapsed >= safety.stand_s:
+                self._enter(Mode.POLICY, now, "standing")
+                self.policy.reset()
+        else:
+            measured = Measured(state.q, state.dq, state.gyro, gravity)
+            try:
+                targets = self.policy.step(elapsed, measured, c.command(*self.velocity), self.epsilon)
+            except PolicyOutputError as exc:
+                self.damp(now, str(exc))
+                return JointCommand.damping(np.nan_to_num(state.q), safety.damping_kd)
+        targets = clamp_targets(targets, state.q, state.dq, c.kp, c.kd, c.joint_limits, c.torque_limits, safety)
+        return JointCommand.pd(targets, c.kp, c.kd)
+
+
+class DdsLink:
+    """The robot's DDS interface: rt/lowstate, rt/lowcmd and the sport / motion-switcher services."""
+
+    def __init__(self, domain_id: int, interface: str, joint_names) -> None:
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.qos import Policy, Qos
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+        from cyclonedds.util import duration
+
+        from quietpaw.deploy import go2_msgs as msgs
+
+        self.msgs = msgs
+        self.domain, self.participant = msgs.open_participant(domain_id, interface)
+        dp = self.participant
+        # Only the newest sample matters both ways. Best-effort reading matches any writer; a
+        # reliable writer serves best-effort and reliable readers alike.
+        newest = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1))
+        offered = Qos(Policy.Reliability.Reliable(duration(milliseconds=5)), Policy.History.KeepLast(1))
+        self.state_reader = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_), qos=newest)
+        self.cmd_writer = DataWriter(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_), qos=offered)
+        self.slots = [msgs.MOTOR_JOINTS.index(n) for n in joint_names]  # action index -> motor slot, by name
+        self._rpc: dict[str, tuple] = {}
+        self._request_id = time.monotonic_ns()
+        self.latest: RobotState | None = None
+        self.sent = 0
+
+    def poll_state(self) -> RobotState | None:
+        """The newest state (taking any that arrived since the last call)."""
+        samples = [s for s in self.state_reader.take(N=16) if isinstance(s, self.msgs.LowState_)]
+        if samples:
+            s, slots = samples[-1], self.slots
+            motors = [s.motor_state[k] for k in slots]
+            self.latest = RobotState(np.array([m.q for m in motors], dtype=np.float64),
+                                     np.array([m.dq for m in motors], dtype=np.float64),
+                                     np.array(s.imu_state.quaternion, dtype=np.float64),
+                                     np.array(s.imu_state.gyroscope, dtype=np.float64),
+                                     self.msgs.Remote.decode(s.wireless_remote), int(s.tick), time.monotonic())
+        return self.latest
+
+    def wait_state(self, timeout: float) -> RobotState:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.poll_state() is not None:
+                return self.latest
+            time.sleep(0.005)
+        raise BridgeError(f"no {self.msgs.LOWSTATE_TOPIC} within {timeout:g} s: is the robot on, and is this the "
+                          f"network interface and DDS domain that face it?")
+
+    def send(self, cmd: JointCommand) -> None:
+        """One rt/lowcmd with the CRC; refuses a non-finite command."""
+        m = self.msgs
+        values = np.stack([cmd.q, cmd.dq, cmd.kp, cmd.kd, cmd.tau])
+        if not np.isfinite(values).all():
+            raise ContractError(f"refusing to send a non-finite command {values.tolist()}")
+        msg = m.LowCmd_()
+        for motor in msg.motor_cmd:
+            motor.mode, motor.q, motor.dq = m.MODE_SERVO, m.POS_STOP, m.VEL_STOP
+        for i, slot in enumerate(self.slots):
+            motor = msg.motor_cmd[slot]
+            motor.q, motor.dq, motor.kp, motor.kd, motor.tau = (float(v) for v in values[:, i])
+        msg.crc = m.low_cmd_crc(msg)
+        self.cmd_writer.write(msg)
+        self.sent += 1
+
+    def call(self, service: str, api_id: int, timeout: float, parameter: dict | None = None) -> tuple[int, str]:
+        """One request/response of the SDK's RPC on rt/api/<service>/...: (status code, data)."""
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.qos import Policy, Qos
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+        from cyclonedds.util import duration
+
+        m, dp = self.msgs, self.participant
+        if service not in self._rpc:
+            qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10))
+            self._rpc[service] = (DataWriter(dp, Topic(dp, f"rt/api/{service}/request", m.Request_), qos=qos),
+                                  DataReader(dp, Topic(dp, f"rt/api/{service}/response", m.Response_), qos=qos))
+        writer, reader = self._rpc[service]
+        end = time.monotonic() + timeout
+        while writer.get_publication_matched_status().current_count == 0 or \
+                reader.get_subscription_matched_status().current_count == 0:
+            if time.monotonic() > end:
+                raise BridgeError(f"the robot's {service} service does not answer on rt/api/{service} "
+                                  f"(no match within {timeout:g} s)")
+            time.sleep(0.01)
+        self._request_id += 1
+        writer.write(m.request(api_id, self._request_id, parameter))
+        while time.monotonic() < end:
+            for r in reader.take(N=16):
+                if isinstance(r, m.Response_) and r.header.identity.id == self._request_id:
+                    return int(r.header.status.code), r.data
+            time.sleep(0.005)
+        raise BridgeError(f"no answer from the robot's {service} service to api {api_id} within {timeout:g} s")
+
+    def release_sport_mode(self, stand_down_s: float, timeout: float) -> None:
+        """Lie down under sport mode, then release it (the SDK's motion switcher), and check."""
+        m = self.msgs
+
+        def mode_name() -> str:
+            code, data = self.call("motion_switcher", m.API_CHECK_MODE, timeout)
+            if code != 0:
+                raise BridgeError(f"motion_switcher CheckMode failed with code {code}")
+            return json.loads(data or "{}").get("name", "")
+
+        if not mode_name():
+            return
+        self.call("sport", m.API_STAND_DOWN, timeout)
+        time.sleep(stand_down_s)
+        code, _ = self.call("motion_switcher", m.API_RELEASE_MODE, timeout)
+        end = time.monotonic() + timeout
+        while (name := mode_name()):
+            if time.monotonic() > end:
+                raise BridgeError(f"sport mode {name!r} is still active after ReleaseMode (code {code})")
+            time.sleep(0.1)
+
+    def close(self) -> None:
+        self._rpc.clear()
+        self.state_reader = self.cmd_writer = self.participant = self.domain = None
+
+
+class KeyboardReader:
+    """Keys from a terminal on stdin, without Enter, collected by a background thread."""
+
+    def __init__(self) -> None:
+        self.keys: queue.Queue[str] = queue.Queue()
+        self._saved = None
+        if not sys.stdin.isatty():
+            return
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        self._saved = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+        threading.Thread(target=self._read, args=(fd,), daemon=True).start()
+
+    def _read(self, fd: int) -> None:
+        while True:
+            ch = os.read(fd, 1).decode(errors="ignore")
+            if not ch:
+                return
+            self.keys.put(ch)
+
+    def pending(self) -> list[str]:
+        out = []
+        while not self.keys.empty():
+            out.append(self.keys.get_nowait())
+        return out
+
+    def close(self) -> None:
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+            self._saved = None
+
+
+LOG_COLUMNS = ("t", "mode", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "tilt", "state_age_ms")
+
+
+@dataclass
+class DeployResult:
+    events: list[tuple[float, str, str]]  # (time since loop start s, mode entered, why)
+    commands_sent: int
+    final_reason: str
+    log: list[tuple]
+
+    def write_log(self, path: str | os.PathLike) -> None:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(LOG_COLUMNS)
+        writer.writerows(self.log)
+        atomic_write_bytes(path, buf.getvalue().encode())
+
+
+def _send_damping(link: DdsLink, controller: Go2Controller, seconds: float, dt: float) -> None:
+    """Damping commands for `seconds`; a further Ctrl-C does not cut them short."""
+    end = time.monotonic() + seconds
+    while True:
+        try:
+            link.send(JointCommand.damping(np.nan_to_num(link.poll_state().q), controller.cfg.safety.damping_kd))
+            if time.monotonic() >= end:
+                return
+            time.sleep(dt)
+        except KeyboardInterrupt:
+            continue
+
+
+def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool = True) -> DeployResult:
+    """Check the exported policy and the inputs, then run it on the robot until cfg.duration_s,
+    a fault or Ctrl-C; the robot is left in damping in every case."""
+    policy = load_exported(directory)
+    controller = Go2Controller(policy, cfg)  # validates epsilon and the observation before DDS opens
+    dt = policy.contract.control_dt
+    link = DdsLink(cfg.domain_id, cfg.interface, policy.contract.joint_names)
+    keys = None
+    log: list[tuple] = []
+    try:
+        link.wait_state(cfg.state_timeout_s)
+        link.release_sport_mode(cfg.stand_down_s, cfg.rpc_timeout_s)
+        keys = KeyboardReader() if keyboard else None
+        start = next_tick = time.monotonic()
+        try:
+            while True:
+                now = time.monotonic()
+                for key in keys.pending() if keys else ():
+                    controller.on_key(key, now)
+                state = link.poll_state()
+                link.send(controller.tick(state, now))
+                v = controller.velocity
+                eps = "" if controller.epsilon is None else f"{controller.epsilon:.3f}"
+                log.append((f"{now - start:.3f}", controller.mode.value, eps, *(f"{x:.3f}" for x in v),
+                            f"{controller.last_tilt:.3f}", f"{controller.watchdog.age(now) * 1e3:.1f}"))
+                if controller.mode is Mode.DAMPING and controller.reason.startswith("stale"):
+                    break
+                if cfg.duration_s is not None and now - start >= cfg.duration_s:
+                    controller.damp(now, "end of run")
+                    break
+                next_tick += dt
+                delay = next_tick - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    next_tick = time.monotonic()
+        except KeyboardInterrupt:
+            controller.damp(time.monotonic(), "operator interrupt (Ctrl-C)")
+        except BaseException as exc:
+            controller.damp(time.monotonic(), f"error: {exc}")
+            _send_damping(link, controller, cfg.safety.exit_damping_s, dt)
+            raise
+        _send_damping(link, controller, cfg.safety.exit_damping_s, dt)
+        events = [(t - start, mode, why) for t, mode, why in controller.events]
+        return DeployResult(events, link.sent, controller.reason, log)
+    finally:
+        if keys is not None:
+            keys.close()
+        link.close()

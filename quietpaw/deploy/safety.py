@@ -1,0 +1,130 @@
+"""The safety layer of the hardware deployment (paper Sec. IV-D; SPEC Sec. 5: "safety first"): a slow ramp
+to the standing pose, joint-limit and torque clamps, a tilt/fall detector, a stale-state watchdog and
+the damping command every fault ends in.
+
+Pure numpy, no I/O: the Go2 bridge and the tests drive it. Joint arrays are in the policy's
+action order. The robot's motor drivers compute tau = kp (q* - q) + kd (dq* - dq) + tau_ff; the
+bridge sends dq* = tau_ff = 0, so bounding q* bounds the torque at the measured state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quietpaw.config import ConfigError
+
+
+@dataclass
+class SafetyConfig:
+    """Limits of the deploy loop.
+
+    ramp_s: time to move from the measured pose to the standing pose (s).
+    stand_s: time to hold the standing pose before the policy takes over (s).
+    max_tilt: trunk lean from vertical that trips damping (rad); training ends episodes at 1.0.
+    stale_s: age of the newest robot state beyond which the loop damps and stops (s).
+    joint_margin: joint targets are kept this far inside the joint limits (rad).
+    torque_fraction: commanded PD torque at the measured state is kept within this fraction of
+        the motor torque limits.
+    damping_kd: joint damping of damping mode (N m s / rad), no stiffness.
+    exit_damping_s: how long damping is sent before the program exits (s).
+    """
+
+    ramp_s: float = 3.0
+    stand_s: float = 1.0
+    max_tilt: float = 0.8
+    stale_s: float = 0.1
+    joint_margin: float = 0.05
+    torque_fraction: float = 1.0
+    damping_kd: float = 3.0
+    exit_damping_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("ramp_s", "stale_s", "damping_kd", "max_tilt"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"safety.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("stand_s", "joint_margin", "exit_damping_s"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"safety.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 < self.torque_fraction <= 1:
+            raise ConfigError(f"safety.torque_fraction must lie in (0, 1], got {self.torque_fraction}")
+        if self.max_tilt >= math.pi / 2:
+            raise ConfigError(f"safety.max_tilt must be below pi/2 rad, got {self.max_tilt}")
+
+
+@dataclass
+class JointCommand:
+    """What each motor is told (action order): target q (rad), dq (rad/s), kp, kd, feed-forward tau."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    tau: np.ndarray
+
+    @staticmethod
+    def pd(q: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> "JointCommand":
+        zeros = np.zeros(12)
+        return JointCommand(np.asarray(q, dtype=np.float64), zeros, np.asarray(kp, float), np.asarray(kd, float), zeros)
+
+    @staticmethod
+    def damping(q: np.ndarray, kd: float) -> "JointCommand":
+        """No stiffness, only damping: the robot sinks down slowly instead of going limp."""
+        zeros = np.zeros(12)
+        return JointCommand(np.asarray(q, dtype=np.float64), zeros, zeros.copy(), np.full(12, float(kd)), zeros.copy())
+
+    @property
+    def is_damping(self) -> bool:
+        return bool((self.kp == 0).all() and (self.kd > 0).all())
+
+
+class StandRamp:
+    """From the measured pose to the standing pose along a smoothstep in `duration` seconds."""
+
+    def __init__(self, start: np.ndarray, target: np.ndarray, duration: float) -> None:
+        self.start, self.target, self.duration = np.asarray(start, float), np.asarray(target, float), duration
+
+    def __call__(self, elapsed: float) -> np.ndarray:
+        s = min(max(elapsed / self.duration, 0.0), 1.0)
+        s = s * s * (3 - 2 * s)
+        return self.start + s * (self.target - self.start)
+
+    def done(self, elapsed: float) -> bool:
+        return elapsed >= self.duration
+
+
+def clamp_targets(targets: np.ndarray, q: np.ndarray, dq: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                  joint_limits: np.ndarray, torque_limits: np.ndarray, cfg: SafetyConfig) -> np.ndarray:
+    """Targets such that the PD torque at the measured state, kp (q* - q) - kd dq, stays within
+    torque_fraction of the torque limits, and always inside the joint limits less the margin (the
+    joint limits win where both cannot hold: near a limit at speed)."""
+    tau = cfg.torque_fraction * torque_limits
+    t = np.clip(targets, q + (kd * dq - tau) / kp, q + (kd * dq + tau) / kp)
+    return np.clip(t, joint_limits[:, 0] + cfg.joint_margin, joint_limits[:, 1] - cfg.joint_margin)
+
+
+def tilt(gravity_b: np.ndarray) -> float:
+    """Angle (rad) between the trunk's up axis and vertical, from the projected gravity."""
+    return float(np.arccos(np.clip(-gravity_b[2] / max(np.linalg.norm(gravity_b), 1e-9), -1.0, 1.0)))
+
+
+class Watchdog:
+    """Trips when the newest state is older than `timeout` s or its tick stopped advancing."""
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self.last_tick: int | None = None
+        self.last_fresh: float | None = None
+
+    def feed(self, tick: int, received: float) -> None:
+        """A state with robot `tick` was received at monotonic time `received`."""
+        if tick != self.last_tick:
+            self.last_tick, self.last_fresh = tick, received
+
+    def stale(self, now: float) -> bool:
+        return self.last_fresh is None or now - self.last_fresh > self.timeout
+
+    def age(self, now: float) -> float:
+        return math.inf if self.last_fresh is None else now - self.last_fresh

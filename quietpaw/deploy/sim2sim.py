@@ -1,0 +1,271 @@
+"""Sim-to-sim transfer of the deployed policy (paper Sec. IV-D; SPEC Sec. 5): the exported ONNX on the
+full `scene.xml` Go2 at a finer physics step, PD torques computed in the loop, epsilon and velocity
+changeable while it runs.
+
+The model is the project's (`go2.build_spec`, actuators made torque motors by
+`go2.use_torque_motors`); every physics step applies tau = clip(kp (q* - q) - kd qd, +-limit)
+with the policy's gains, as the robot's motor drivers do, and the policy runs at the contract's
+control period. The noise cost is the project's (`quietpaw.task.cost`, constants from
+policy.json) from every physics step. One CSV row per policy step.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from quietpaw.config import ConfigError, atomic_write_bytes
+from quietpaw.deploy.contract import ExportedPolicy, Measured, projected_gravity
+from quietpaw.sim import go2
+from quietpaw.task import cost as cost_mod
+
+FEET = go2.FEET
+CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")
+               + tuple(f"force_{f}" for f in FEET) + tuple(f"impact_{f}" for f in FEET) + ("cost", "tracking_error"))
+Schedule = tuple[tuple[float, float], ...]
+
+
+def parse_schedule(text: str, name: str = "schedule") -> Schedule:
+    """'t0:v0,t1:v1,...' (s, value; times >= 0, strictly increasing) as ((t0, v0), (t1, v1), ...)."""
+    events = []
+    for item in text.split(","):
+        parts = item.strip().split(":")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            t, v = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise ConfigError(f"{name}: {item.strip()!r} is not TIME:VALUE (e.g. '0:1.0,10:0.0')") from None
+        if not (math.isfinite(t) and math.isfinite(v)) or t < 0:
+            raise ConfigError(f"{name}: {item.strip()!r}: expected a time >= 0 s and a finite value")
+        if events and t <= events[-1][0]:
+            raise ConfigError(f"{name}: times must increase, got {t:g} s after {events[-1][0]:g} s")
+        events.append((t, v))
+    return tuple(events)
+
+
+@dataclass
+class Sim2SimConfig:
+    """One sim-to-sim run.
+
+    scene: "full" (scene.xml, default) or "mjx" (scene_mjx.xml, the training model).
+    physics_dt: physics step (s); the policy's control_dt must be a whole multiple of it.
+    duration_s: simulated time (s).  settle_s: tracking error is averaged after this time (s).
+    vx, vy, yaw_rate: velocity command (m/s, m/s, rad/s) at the start.
+    epsilon: constraint level at the start; None: the middle of the policy's range.
+    epsilon_schedule / vx_schedule: (time s, value) events that set epsilon / vx while running.
+    max_tilt: the run stops as a fall when the trunk leans more than this (rad).
+    init_height: trunk height at the start (m); the robot drops onto its feet in the default pose.
+    """
+
+    scene: str = "full"
+    physics_dt: float = 0.002
+    duration_s: float = 20.0
+    settle_s: float = 2.0
+    vx: float = 1.0
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+    epsilon: float | None = None
+    epsilon_schedule: Schedule = ()
+    vx_schedule: Schedule = ()
+    max_tilt: float = 1.0
+    init_height: float = 0.34
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.settle_s < self.duration_s:
+            raise ConfigError(f"need 0 <= settle_s < duration_s, got settle_s {self.settle_s} s, "
+                              f"duration_s {self.duration_s} s")
+
+
+@dataclass
+class LiveCommand:
+    """What an operator may change while the simulation runs (viewer keys, schedules)."""
+
+    vx: float
+    vy: float
+    yaw_rate: float
+    epsilon: float | None
+    events: list[tuple[float, str, float]] = field(default_factory=list)  # (time, name, value), pending
+
+
+@dataclass
+class Sim2SimResult:
+    rows: list[tuple[float, ...]]  # one per policy step, CSV_COLUMNS
+    fell: bool
+    summary: dict[str, float]
+
+    def write_csv(self, path: str | os.PathLike) -> None:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows([f"{v:.6g}" for v in row] for row in self.rows)
+        atomic_write_bytes(path, buf.getvalue().encode())
+
+
+class Sim2Sim:
+    """The exported policy on a Go2 model with PD torques in the loop."""
+
+    def __init__(self, policy: ExportedPolicy, cfg: Sim2SimConfig) -> None:
+        c = policy.contract
+        decimation = c.control_dt / cfg.physics_dt
+        if abs(decimation - round(decimation)) > 1e-6 or round(decimation) < 1:
+            raise ConfigError(f"physics_dt = {cfg.physics_dt} s: the policy's control_dt {c.control_dt} s must be "
+                              f"a whole multiple of it")
+        self.policy, self.cfg, self.decimation = policy, cfg, int(round(decimation))
+        self.initial_epsilon = c.check_epsilon(cfg.epsilon)
+        for _, value in cfg.epsilon_schedule:
+            c.check_epsilon(value)
+        spec = go2.build_spec(go2.SimConfig(scene=cfg.scene, timestep_s=cfg.physics_dt))
+        go2.use_torque_motors(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        ix = go2.ModelIndex.of(self.model)
+        order = [go2.JOINT_NAMES.index(n) for n in c.joint_names]  # action index -> model joint, by name
+        self.qpos_adr, self.qvel_adr, self.act = ix.joint_qpos[order], ix.joint_qvel[order], ix.actuator[order]
+        self.index = ix
+        self.cost_cfg = cost_mod.CostConfig(**c.noise_cost)
+
+    def reset(self) -> None:
+        m, d, c = self.model, self.data, self.policy.contract
+        mujoco.mj_resetData(m, d)
+        d.qpos[0:3] = (0.0, 0.0, self.cfg.init_height)
+        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[self.qpos_adr] = c.default_joint_pos
+        mujoco.mj_forward(m, d)
+        self.policy.reset()
+
+    def measure(self) -> Measured:
+        d = self.data
+        quat = d.qpos[3:7].copy()
+        inv = np.empty(4)
+        mujoco.mju_negQuat(inv, quat)
+        lin = np.empty(3)
+        mujoco.mju_rotVecQuat(lin, d.qvel[0:3], inv)
+        return Measured(d.qpos[self.qpos_adr].copy(), d.qvel[self.qvel_adr].copy(), d.qvel[3:6].copy(),
+                        projected_gravity(quat), lin)
+
+    def live_command(self) -> LiveCommand:
+        cfg = self.cfg
+        events = sorted([(t, "epsilon", v) for t, v in cfg.epsilon_schedule]
+                        + [(t, "vx", v) for t, v in cfg.vx_schedule])
+        return LiveCommand(cfg.vx, cfg.vy, cfg.yaw_rate, self.initial_epsilon, events)
+
+    def run(self, live: LiveCommand | None = None, on_step=None) -> Sim2SimResult:
+        """Simulate cfg.duration_s; `on_step(t)` is called after each policy step (viewer sync)."""
+        cfg, m, d, c = self.cfg, self.model, self.data, self.policy.contract
+        live = live or self.live_command()
+        self.reset()
+        S, ix = self.decimation, self.index
+        contact = np.zeros((1, S, 4), dtype=bool)
+        force = np.zeros((1, S, 4))
+        foot_vel = np.zeros((1, S, 4, 3))
+        prev_contact, prev_vel = np.zeros((1, 4), dtype=bool), np.zeros((1, 4, 3))
+        touch = ix.touch[0]  # the trunk's contact sensor
+        rows, fell = [], False
+        for k in range(int(round(cfg.duration_s / c.control_dt))):
+            t = k * c.control_dt
+            while live.events and live.events[0][0] <= t + 1e-9:
+                _, name, value = live.events.pop(0)
+                setattr(live, name, value)
+            command = c.command(live.vx, live.vy, live.yaw_rate)
+            targets = self.policy.step(t, self.measure(), command, live.epsilon)
+            trunk_touch = False
+            for s in range(S):
+                q, qd = d.qpos[self.qpos_adr], d.qvel[self.qvel_adr]
+                d.ctrl[self.act] = np.clip(c.kp * (targets - q) - c.kd * qd, -c.torque_limits, c.torque_limits)
+                mujoco.mj_step(m, d)
+                sd = d.sensordata
+                cs = sd[ix.contact]
+                contact[0, s], force[0, s] = cs[:, 0] > 0, np.linalg.norm(cs[:, 1:], axis=1)
+                foot_vel[0, s] = sd[ix.foot_vel]
+                trunk_touch |= bool(sd[touch] > 0)
+            v_imp = cost_mod.impact_speed(contact, foot_vel, prev_contact, prev_vel)
+            step_cost = float(cost_mod.substep_cost(self.cost_cfg, force, contact, v_imp).mean())
+            prev_contact, prev_vel = contact[:, -1].copy(), foot_vel[:, -1].copy()
+            meas = self.measure()
+            tilt = float(np.arccos(np.clip(-meas.projected_gravity[2], -1.0, 1.0)))
+            tracking = float(np.hypot(live.vx - meas.base_lin_vel[0], live.vy - meas.base_lin_vel[1]))
+            rows.append((t + c.control_dt, np.nan if live.epsilon is None else live.epsilon, live.vx, live.vy,
+                         live.yaw_rate, *meas.base_lin_vel[:2], meas.base_ang_vel[2], float(d.qpos[2]), tilt,
+                         *force[0].max(axis=0), *v_imp[0].max(axis=0), step_cost, tracking))
+            if on_step is not None:
+                on_step(t + c.control_dt)
+            if tilt > cfg.max_tilt or trunk_touch:
+                fell = True
+                break
+        return Sim2SimResult(rows, fell, self._summary(rows, fell))
+
+    def _summary(self, rows, fell: bool) -> dict[str, float]:
+        a = np.array(rows)
+        col = {n: i for i, n in enumerate(CSV_COLUMNS)}
+        settled = a[a[:, col["t"]] > self.cfg.settle_s] if len(a) else a
+        mean = (lambda name: float(settled[:, col[name]].mean())) if len(settled) else (lambda name: float("nan"))
+        return {"duration_s": float(a[-1, col["t"]]), "fell": float(fell), "cost": float(a[:, col["cost"]].mean()),
+                "tracking_error": mean("tracking_error"), "vx": mean("vx"), "base_height": mean("base_height")}
+
+
+def run_sim2sim(policy: ExportedPolicy, cfg: Sim2SimConfig, viewer: bool = False) -> Sim2SimResult:
+    """Run headless, or in the MuJoCo viewer in real time with keys: up/down vx +-0.1 m/s,
+    left/right yaw rate +-0.2 rad/s, ] / [ epsilon +-0.1 (clamped to the policy's range)."""
+    sim = Sim2Sim(policy, cfg)
+    live = sim.live_command()
+    if not viewer:
+        return sim.run(live)
+    import mujoco.viewer
+
+    c = policy.contract
+    steps = {265: ("vx", 0.1), 264: ("vx", -0.1), 263: ("yaw_rate", 0.2), 262: ("yaw_rate", -0.2),
+             93: ("epsilon", 0.1), 91: ("epsilon", -0.1)}
+
+    def on_key(keycode: int) -> None:
+        if keycode not in steps:
+            return
+        name, delta = steps[keycode]
+        if name == "epsilon":
+            live.epsilon = c.clamp_epsilon((live.epsilon or 0.0) + delta)
+        else:
+            setattr(live, name, getattr(live, name) + delta)
+        print(f"vx {live.vx:.2f} m/s, yaw rate {live.yaw_rate:.2f} rad/s, epsilon {live.epsilon}", flush=True)
+
+    with mujoco.viewer.launch_passive(sim.model, sim.data, key_callback=on_key) as view:
+        start = time.perf_counter()
+
+        def sync(t: float) -> None:
+            view.sync()
+            time.sleep(max(0.0, t - (time.perf_counter() - start)))
+
+        return sim.run(live, sync)
+
+
+def transfer_table(policy: ExportedPolicy, epsilons=(0.0, 0.5, 1.0), vx: float = 1.0, duration_s: float = 20.0,
+                   physics_dt: float = 0.002, settle_s: float = 2.0) -> list[dict]:
+    """Tracking error and noise cost per epsilon on the training model (scene_mjx at the training
+    physics step) and on the full model at `physics_dt`: one row per (model, epsilon). A policy
+    without an epsilon input runs once per model (epsilon None)."""
+    if policy.contract.epsilon_range is None:
+        epsilons = (None,)
+    out = []
+    for scene, dt in (("mjx", go2.SimConfig().timestep_s), ("full", physics_dt)):
+        for eps in epsilons:
+            cfg = Sim2SimConfig(scene=scene, physics_dt=dt, duration_s=duration_s, settle_s=settle_s, vx=vx,
+                                epsilon=eps)
+            result = Sim2Sim(policy, cfg).run()
+            out.append({"model": f"{go2.SCENES[scene]}.xml, dt {dt:g} s", "epsilon": eps, **result.summary})
+    return out
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = ["| model | epsilon | tracking error (m/s) | mean vx (m/s) | noise cost | fell |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        eps = "-" if r["epsilon"] is None else f"{r['epsilon']:g}"
+        lines.append(f"| {r['model']} | {eps} | {r['tracking_error']:.3f} | {r['vx']:.3f} | "
+                     f"{r['cost']:.4f} | {'yes' if r['fell'] else 'no'} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,302 @@
+"""`quietpaw demo` and `quietpaw play`: valid demo outputs, a consistent noise meter, rendered frames, live keys."""
+
+from quietpaw.demo.gl import prefer_headless
+
+prefer_headless()  # before mujoco is imported, so the rendering tests can use EGL
+
+import json  # noqa: E402
+import math  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import matplotlib.image  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from quietpaw.audio.synth import ContactLog, db_proxy  # noqa: E402
+from quietpaw.cli import main  # noqa: E402
+from quietpaw.config import ConfigError  # noqa: E402
+from quietpaw.demo import SHIPPED_POLICY  # noqa: E402
+from quietpaw.demo import play as P  # noqa: E402
+from quietpaw.demo.clip import ClipConfig, record_clips, trailing_levels_db, trailing_mean  # noqa: E402
+from quietpaw.demo.gl import unavailable_reason  # noqa: E402
+from quietpaw.demo.policies import checkpoint_path, load_conditioned, load_play_policy  # noqa: E402
+from quietpaw.demo.render import RenderConfig  # noqa: E402
+from quietpaw.demo.results import TABLE_COLUMNS  # noqa: E402
+from quietpaw.demo.runner import DemoConfig, run_demo  # noqa: E402
+from quietpaw.demo.video_file import video_format, write_video  # noqa: E402
+from quietpaw.learn.config import NetworkConfig, make_train_config  # noqa: E402
+from quietpaw.learn.runner import Runner  # noqa: E402
+from quietpaw.task import commands as C  # noqa: E402
+
+torch.set_num_threads(1)
+NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+SMALL_FRAMES = RenderConfig(width=160, height=96)
+GL_REASON = unavailable_reason()
+needs_gl = pytest.mark.skipif(GL_REASON is not None, reason=f"cannot render offscreen here: {GL_REASON}")
+
+
+def train(root, method, **kw):
+    cfg = make_train_config(method, "flat", iterations=1, num_envs=4, network=NET, torch_threads=1,
+                            physics_threads=1, **kw)
+    run_dir = root / method
+    Runner.create(cfg, run_dir).learn(progress=False)
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def cncp(tmp_path_factory):
+    return train(tmp_path_factory.mktemp("runs"), "cncp")
+
+
+@pytest.fixture(scope="module")
+def clips(cncp):
+    policy = load_conditioned(cncp)
+    cfg = ClipConfig(seconds=0.4, frame_every=2, window_s=0.1)
+    return record_clips(policy, policy.config.env, (1.0, 0.0), 1.0, cfg), cfg
+
+
+# ---------------------------------------------------------------- the demo
+
+
+def test_run_demo_writes_valid_outputs(cncp, tmp_path):
+    cfg = DemoConfig(epsilons=(0.0, 1.0), speeds=(0.5, 1.5), episodes=1, duration_s=1.0, settle_s=0.4,
+                     physics_threads=1, video=GL_REASON is None, clip=ClipConfig(seconds=0.4),
+                     render=SMALL_FRAMES)
+    said = []
+    result = run_demo(cncp, tmp_path, cfg, progress=False, echo=said.append)
+
+    for name in ("pareto.png", "epsilon_curves.png"):
+        image = matplotlib.image.imread(tmp_path / name)
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100 and np.ptp(image) > 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    cells = {(c["epsilon"], c["vx"]): c for c in summary["cells"]}
+    assert sorted(cells) == [(0.0, 0.5), (0.0, 1.5), (1.0, 0.5), (1.0, 1.5)] and len(summary["cells"]) == 4
+    for (eps, vx), c in cells.items():
+        assert 0.0 < c["cost"] < 1.0 and c["episodes"] == 1 and c["falls"] in (0, 1)
+        # A policy trained for one iteration stands still: its tracking error is about the command,
+        # which also checks that each cell's numbers landed in that cell.
+        assert c["tracking_error"] == pytest.approx(vx, abs=0.3)
+        assert c["db_proxy"] is None or 40.0 < c["db_proxy"] < 120.0
+
+    lines = (tmp_path / "table.md").read_text().splitlines()
+    assert [h.strip() for h in lines[0].strip("|").split("|")] == list(TABLE_COLUMNS)
+    assert len(lines) == 2 + 4 and said[0] == result.table == "\n".join(lines)
+    assert set(result.quieter) == {0.5, 1.5} and "quieter" in said[1]
+
+    if GL_REASON is None:
+        frames = 2 * (20 // 2)  # two clips of 0.4 s at 50 Hz, every 2nd step
+        assert result.video is not None and result.video_note is None and result.video.stat().st_size > 0
+        assert count_frames(result.video) == frames
+    else:
+        assert result.video is None and "OpenGL" in result.video_note and "libegl1" in result.video_note
+    assert summary["video_note"] == result.video_note
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def count_frames(path: Path) -> int:
+    if path.suffix == ".gif":
+        with Image.open(path) as gif:
+            return gif.n_frames
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(path) as reader:
+        return reader.count_frames()
+
+
+def test_demo_cli_prints_the_table(cncp, tmp_path, capsys):
+    rc = main(["demo", "--policy", str(cncp), "--out", str(tmp_path), "--epsilons", "0", "1", "--speeds", "1",
+               "--episodes", "1", "--duration", "2.2", "--no-video", "--no-progress", "--torch-threads", "1",
+               "--physics-threads", "1"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "| epsilon | vx (m/s) | normalized cost |" in out and "no video: video off" in out
+    assert "table.md" in out and (tmp_path / "summary.json").is_file()
+
+
+def test_demo_errors_name_the_problem(cncp, tmp_path, capsys):
+    missing = tmp_path / "no-such-policy"
+    assert main(["demo", "--policy", str(missing), "--out", str(tmp_path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and "quietpaw train --method cncp" in err
+    with pytest.raises(ConfigError, match="settle_s"):
+        DemoConfig(duration_s=1.0, settle_s=2.0)
+    with pytest.raises(ConfigError, match="outside"):
+        DemoConfig(epsilons=(0.0, 1.5))
+    with pytest.raises(ConfigError, match="at least two"):
+        DemoConfig(epsilons=(0.5,))
+    ppo = train(tmp_path, "ppo")
+    with pytest.raises(ConfigError, match="without an epsilon input"):
+        load_conditioned(ppo)
+
+
+def test_checkpoint_path_resolution(cncp, tmp_path):
+    assert checkpoint_path(cncp) == cncp / "last.pt"
+    assert checkpoint_path(cncp / "best.pt") == cncp / "best.pt"
+    shipped = tmp_path / "cncp-flat"
+    shipped.mkdir()
+    (shipped / "policy.pt").write_bytes((cncp / "best.pt").read_bytes())
+    (shipped / "last.pt").write_bytes(b"not this one")
+    assert checkpoint_path(shipped) == shipped / "policy.pt"
+    assert load_conditioned(shipped).path == shipped / "policy.pt"
+    with pytest.raises(FileNotFoundError, match="neither policy.pt"):
+        checkpoint_path(tmp_path)
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / SHIPPED_POLICY
+
+
+@pytest.mark.skipif(not SHIPPED.is_dir(), reason=f"no shipped policy at {SHIPPED_POLICY} yet")
+def test_shipped_policy_is_quieter_at_epsilon_0(tmp_path):
+    cfg = DemoConfig(epsilons=(0.0, 1.0), episodes=1, duration_s=6.0, physics_threads=1, video=False)
+    result = run_demo(SHIPPED, tmp_path, cfg, progress=False, echo=lambda text: None)
+    assert result.quieter and all(result.quieter.values()), result.table
+
+
+# ---------------------------------------------------------------- clips and the noise meter
+
+
+def test_clips_hold_frames_and_a_consistent_meter(clips):
+    recording, cfg = clips
+    assert [c.epsilon for c in recording.clips] == [1.0, 0.0]
+    for clip in recording.clips:
+        assert clip.num_frames == 10 and clip.fps == pytest.approx(25.0)
+        assert np.allclose(clip.time_s, np.arange(1, 11) * 0.04)
+        assert clip.qpos.shape == (10, recording.model.nq) and np.isfinite(clip.qpos).all()
+        assert ((clip.cost >= 0) & (clip.cost < 1)).all() and clip.cost[-1] > 0  # in the air for the first steps
+        finite = np.isfinite(clip.level_db)
+        assert finite.any() and ((clip.level_db[finite] > 30) & (clip.level_db[finite] < 130)).all()
+
+
+def test_trailing_mean_and_levels():
+    values = np.arange(10.0)
+    ends = np.array([1, 3, 10])
+    assert np.allclose(trailing_mean(values, ends, 4), [0.0, 1.0, 7.5])
+    rng = np.random.default_rng(0)
+    t = 400
+    log = ContactLog(dt=0.005, impact_speed=np.where(rng.uniform(size=(t, 4)) < 0.02, 0.4, 0.0),
+                     contact_force=rng.uniform(0, 100, (t, 4)), foot_pos=np.zeros((t, 4, 3)),
+                     base_pos=np.tile([0.0, 0.0, 0.3], (t, 1)))
+    # a window covering the whole rollout is the whole-rollout dB proxy
+    whole = trailing_levels_db(log, "hard", np.array([t * 0.005]), window_s=t * 0.005)
+    assert whole[0] == pytest.approx(db_proxy(log, "hard"), abs=1e-6)
+    # twice the force changes: +6 dB in every window
+    louder = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=2 * log.contact_force,
+                        foot_pos=log.foot_pos, base_pos=log.base_pos)
+    quiet = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=log.contact_force,
+                       foot_pos=log.foot_pos, base_pos=log.base_pos)
+    ends_s = np.array([0.5, 1.0, 2.0])
+    gap = trailing_levels_db(louder, "hard", ends_s, 0.25) - trailing_levels_db(quiet, "hard", ends_s, 0.25)
+    assert np.allclose(gap, 20 * math.log10(2), atol=1e-6)
+    silent = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=np.full((t, 4), 50.0),
+                        foot_pos=log.foot_pos, base_pos=log.base_pos)
+    assert np.isnan(trailing_levels_db(silent, "hard", ends_s, 0.25)).all()
+
+
+# ---------------------------------------------------------------- frames and video files
+
+
+@needs_gl
+def test_renders_frames_with_overlay(clips):
+    from quietpaw.demo.render import ClipRenderer, draw_overlay, heading_deg
+
+    recording, _ = clips
+    clip = recording.clips[0]
+    with ClipRenderer(recording.model, SMALL_FRAMES) as renderer:
+        azimuth = heading_deg(clip.qpos[0]) + 90.0
+        raw = [renderer.render(clip.qpos[f], azimuth) for f in (0, 4, 9)]
+        drawn = list(renderer.clip_frames(clip))[:3]
+    for image in raw + drawn:
+        assert image.shape == (96, 160, 3) and image.dtype == np.uint8
+        assert image.std() > 5  # not a constant (blank) image
+    # the overlay changes the picture, and frames at different times differ
+    assert np.abs(draw_overlay(raw[0], clip, 0, (50.0, 100.0)).astype(int) - raw[0]).mean() > 1
+    assert np.abs(drawn[0].astype(int) - drawn[2]).mean() > 0.1
+
+
+@pytest.mark.parametrize("fmt", ["mp4", "gif"])
+def test_write_video_round_trip(tmp_path, fmt):
+    if fmt == "mp4" and video_format() != "mp4":
+        pytest.skip("imageio-ffmpeg is not installed")
+    frames = [np.full((64, 96, 3), 20 * i, dtype=np.uint8) for i in range(12)]
+    path = write_video(iter(frames), tmp_path / "clip", fps=25, fmt=fmt)
+    assert path == tmp_path / f"clip.{fmt}" and count_frames(path) == 12
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+    with pytest.raises(ValueError, match="no frames"):
+        write_video(iter([]), tmp_path / "empty", fps=25, fmt=fmt)
+    assert not (tmp_path / f"empty.{fmt}").exists() and len(list(tmp_path.iterdir())) == 1
+
+
+# ---------------------------------------------------------------- quietpaw play
+
+
+def test_play_session_applies_keys_between_steps(cncp):
+    session = P.PlaySession(load_play_policy(cncp), epsilon=0.5, vx=1.0)
+    try:
+        command = session._command_obs
+        assert session.step() and math.isfinite(session.recent_cost) and session.time_s == pytest.approx(0.02)
+        for key in (P.KEY_PAGE_UP, P.KEY_PAGE_UP, P.KEY_UP, P.KEY_LEFT):
+            session.press(key)
+        assert session.epsilon == 0.5  # queued, not yet applied
+        session.step()
+        assert session.epsilon == pytest.approx(0.7) and session.vx == pytest.approx(1.25)
+        assert session.yaw_rate == pytest.approx(0.2)
+        assert session.env.commands[0, C.VX] == pytest.approx(1.25)
+        assert float(session.obs[0, command][C.VX]) == pytest.approx(1.25)  # the next step sees it
+        for _ in range(20):
+            session.press(P.KEY_PAGE_DOWN)
+            session.press(P.KEY_DOWN)
+        session.step()
+        assert session.epsilon == 0.0 and session.vx == pytest.approx(session.vx_range[0])
+        session.press(P.KEY_SPACE)
+        t = session.time_s
+        assert not session.step() and session.time_s == t
+        labels, values = session.readout()
+        assert labels.count("\n") == values.count("\n") and "PAUSED" in values and "0.00" in values
+        assert "cost (1 s)" in labels
+        session.press(P.KEY_SPACE)
+        session.press(P.KEY_BACKSPACE)
+        assert session.step() and session.time_s == pytest.approx(0.02)
+    finally:
+        session.close()
+    with pytest.raises(ConfigError, match="epsilon"):
+        P.PlaySession(load_play_policy(cncp), epsilon=1.5)
+    with pytest.raises(ConfigError, match="trained range"):
+        P.PlaySession(load_play_policy(cncp), vx=5.0)
+
+
+def test_play_runs_an_exported_policy_like_its_checkpoint(cncp, tmp_path):
+    from quietpaw.deploy.contract import ContractError
+    from quietpaw.deploy.export import export_run
+
+    export_run(cncp, tmp_path / "export", "last")
+    exported, checkpoint = load_play_policy(tmp_path / "export"), load_play_policy(cncp)
+    assert exported.conditioned and exported.description.startswith("exported cncp")
+    session = P.PlaySession(checkpoint, epsilon=0.3)
+    try:
+        obs = session.obs
+        eps = torch.tensor([0.3])
+        assert torch.allclose(exported.act(obs, eps), checkpoint.act(obs, eps), atol=1e-4)
+    finally:
+        session.close()
+    meta_path = tmp_path / "export" / "policy.json"
+    meta = json.loads(meta_path.read_text())
+    meta["kp"] = [30.0] * 12
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ContractError, match="kp"):
+        load_play_policy(tmp_path / "export")
+
+
+def test_quieter_verdict_compares_what_the_table_shows():
+    from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
+
+    def cell(eps, vx, cost):
+        return DemoCell(eps, vx, 2, cost, 0.001, math.nan, 0.2, 0.01, 0)
+
+    cells = [cell(1.0, 1.0, 0.0900), cell(0.0, 1.0, 0.0612), cell(0.5, 1.0, 0.2),  # middle epsilon ignored
+             cell(0.0, 1.5, 0.05351), cell(1.0, 1.5, 0.05349)]  # equal at the table's 4 decimals
+    assert quieter_at_low_epsilon(cells) == {1.0: True, 1.5: False}
+    rows = demo_table(cells).splitlines()[2:]
+    assert rows[0].startswith("| 0 | 1 | 0.0612 ± 0.0010 | — | 0.200 | 0/2 |")
+    assert [r.split("|")[1].strip() for r in rows] == ["0", "0.5", "1", "0", "1"]  # by vx, then epsilon

@@ -1,0 +1,323 @@
+"""The Go2 bridge: message layout and CRC, safety parts, the controller's modes, bad input refused before any
+command, and the real DDS protocol path against a simulated Go2 process on loopback."""
+
+import json
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from quietpaw.deploy.contract import ContractError, PolicyOutputError, load_exported
+from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+
+from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
+
+msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
+from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
+from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
+
+torch.set_num_threads(1)
+REPO = Path(__file__).resolve().parents[1]
+DOMAIN = 10 + (os.getpid() % 50) * 4  # this test run's DDS domains: DOMAIN .. DOMAIN + 3 (of 0..232)
+TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))
+
+
+def reference_crc32_core(words: list[int]) -> int:
+    """The SDK's crc32_core, bit by bit over 32-bit words, MSB first (an independent transcription)."""
+    crc, poly = 0xFFFFFFFF, 0x04C11DB7
+    for data in words:
+        bit = 1 << 31
+        for _ in range(32):
+            crc = ((crc << 1) ^ poly) & 0xFFFFFFFF if crc & 0x80000000 else (crc << 1) & 0xFFFFFFFF
+            if data & bit:
+                crc ^= poly
+            bit >>= 1
+    return crc
+
+
+def test_low_cmd_crc_matches_the_sdk_algorithm_on_the_c_layout():
+    cmd = msgs.LowCmd_()
+    for i, m in enumerate(cmd.motor_cmd[:12]):
+        m.mode, m.q, m.kp, m.kd = 1, 0.1 * i - 0.5, 25.0, 0.6
+    packed = msgs.pack_low_cmd(cmd)
+    assert len(packed) == 812
+    assert packed[:4] == bytes([0xFE, 0xEF, 0xFF, 0])  # head, level_flag, frame_reserve
+    assert struct.unpack_from("<f", packed, 24 + 4)[0] == pytest.approx(-0.5)  # motor 0 q after mode + pad
+    assert struct.unpack_from("<f", packed, 24 + 36 + 4 + 12)[0] == 25.0  # motor 1 kp
+    assert packed[24 + 36 * 20 + 4 + 40 + 12 + 2] == cmd.gpio
+    words = list(struct.unpack("<202I", packed[:808]))
+    assert msgs.low_cmd_crc(cmd) == reference_crc32_core(words)
+    before = msgs.low_cmd_crc(cmd)
+    cmd.motor_cmd[11].kd = 0.7
+    assert msgs.low_cmd_crc(cmd) != before
+    cmd.crc = 12345  # the crc field itself does not enter the crc
+    assert msgs.low_cmd_crc(cmd) == msgs.low_cmd_crc(msgs.LowCmd_(motor_cmd=cmd.motor_cmd))
+    assert msgs.crc32_core(b"1234") == reference_crc32_core([struct.unpack("<I", b"1234")[0]])
+
+
+def test_messages_round_trip_with_the_robot_type_names():
+    state = msgs.LowState_(tick=77)
+    state.motor_state[3].q = 1.25
+    state.imu_state.quaternion = [0.5, 0.5, 0.5, 0.5]
+    back = msgs.LowState_.deserialize(state.serialize())
+    assert back.tick == 77 and back.motor_state[3].q == 1.25 and back.imu_state.quaternion == [0.5] * 4
+    assert msgs.LowCmd_.__idl_typename__.replace(".", "::") == "unitree_go::msg::dds_::LowCmd_"
+    assert msgs.LowState_.__idl_typename__.replace(".", "::") == "unitree_go::msg::dds_::LowState_"
+    assert msgs.MOTOR_JOINTS[:4] == ("FR_hip_joint", "FR_thigh_joint", "FR_calf_joint", "FL_hip_joint")
+
+
+def test_wireless_remote_layout():
+    raw = msgs.Remote(lx=0.25, ly=-0.5, rx=1.0, keys=frozenset({"L2", "up"})).encode()
+    assert len(raw) == 40 and raw[2] == 1 << 5 and raw[3] == 1 << 4  # L2: bit 5, up: bit 12
+    assert struct.unpack_from("<f", bytes(raw), 20)[0] == -0.5  # ly at byte 20
+    r = msgs.Remote.decode(raw)
+    assert (r.lx, r.ly, r.rx, r.keys) == (0.25, -0.5, 1.0, frozenset({"L2", "up"}))
+
+
+def test_ramp_clamps_tilt_and_watchdog():
+    ramp = StandRamp(np.zeros(12), np.ones(12), 2.0)
+    assert np.allclose(ramp(0.0), 0) and np.allclose(ramp(1.0), 0.5) and np.allclose(ramp(5.0), 1)
+    assert ramp(0.1)[0] < 0.05 / 5 and not ramp.done(1.9) and ramp.done(2.0)  # starts much slower than linear
+    cfg = SafetyConfig()
+    rng = np.random.default_rng(0)
+    limits = np.tile([-1.0, 1.0], (12, 1))
+    kp, kd, tau_max = np.full(12, 25.0), np.full(12, 0.6), np.full(12, 10.0)
+    for _ in range(50):
+        q, dq, target = rng.uniform(-1, 1, 12), rng.uniform(-20, 20, 12), rng.uniform(-3, 3, 12)
+        t = clamp_targets(target, q, dq, kp, kd, limits, tau_max, cfg)
+        assert (np.abs(t) <= 1 - cfg.joint_margin + 1e-12).all()
+        lo, hi = q + (kd * dq - tau_max) / kp, q + (kd * dq + tau_max) / kp
+        both = (hi >= -1 + cfg.joint_margin) & (lo <= 1 - cfg.joint_margin)  # both limits can hold
+        assert both.sum() > 6 and (np.abs(kp * (t - q) - kd * dq)[both] <= tau_max[both] + 1e-9).all()
+    assert tilt(np.array([0, 0, -1.0])) == pytest.approx(0)
+    assert tilt(np.array([np.sin(0.5), 0, -np.cos(0.5)])) == pytest.approx(0.5)
+    dog = Watchdog(0.1)
+    assert dog.stale(0.0)
+    dog.feed(1, 0.0)
+    assert not dog.stale(0.05) and dog.stale(0.11)
+    dog.feed(1, 0.1)  # same tick again: the robot's state is frozen
+    assert dog.stale(0.15)
+    dog.feed(2, 0.14)
+    assert not dog.stale(0.15)
+
+
+def _state(q, now, tick, quat=(1.0, 0, 0, 0), remote=None, dq=None):
+    return RobotState(np.asarray(q, float), np.zeros(12) if dq is None else dq, np.array(quat), np.zeros(3),
+                      remote or msgs.Remote(), tick, now)
+
+
+def test_controller_ramps_stands_hands_over_and_latches_damping_on_a_fall(standing_policy):
+    policy = load_exported(standing_policy)
+    c = policy.contract
+    ctrl = Go2Controller(policy, BridgeConfig(epsilon=0.5, safety=SafetyConfig(ramp_s=1.0, stand_s=0.5)))
+    q = LYING_POSE.copy()  # the same pose for every leg, so motor and action order agree
+    modes, dt = [], c.control_dt
+    for k in range(100):  # 2 s, the joints following their targets
+        cmd = ctrl.tick(_state(q, k * dt, k), k * dt)
+        modes.append(ctrl.mode)
+        if k == 0:
+            np.testing.assert_allclose(cmd.q, q)  # the ramp starts where the robot is
+        assert (cmd.kp == c.kp).all() and (cmd.kd == c.kd).all()
+        q = cmd.q
+    assert modes[0] is Mode.RAMP and modes[55] is Mode.STAND and modes[-1] is Mode.POLICY
+    np.testing.assert_allclose(q, c.default_joint_pos, atol=1e-9)  # zero action: the default pose
+    roll = 0.9  # beyond max_tilt 0.8
+    cmd = ctrl.tick(_state(q, 2.0, 100, quat=(np.cos(roll / 2), np.sin(roll / 2), 0, 0)), 2.0)
+    assert ctrl.mode is Mode.DAMPING and "fall" in ctrl.reason and cmd.is_damping
+    assert ctrl.tick(_state(q, 2.02, 101), 2.02).is_damping  # latched, even upright again
+
+
+def test_controller_damps_on_stale_state_nan_and_operator_stop(standing_policy):
+    policy = load_exported(standing_policy)
+    cfg = BridgeConfig(epsilon=0.5, safety=SafetyConfig(ramp_s=0.1, stand_s=0.0, stale_s=0.1))
+    q = policy.contract.default_joint_pos
+
+    ctrl = Go2Controller(policy, cfg)
+    ctrl.tick(_state(q, 0.0, 1), 0.0)
+    ctrl.tick(_state(q, 0.0, 1), 0.2)  # nothing new for 0.2 s
+    assert ctrl.mode is Mode.DAMPING and ctrl.reason.startswith("stale")
+
+    ctrl = Go2Controller(policy, cfg)
+    for k in range(10):
+        ctrl.tick(_state(q, k * 0.02, k), k * 0.02)
+    assert ctrl.mode is Mode.POLICY
+    cmd = ctrl.tick(_state(q, 0.2, 10, dq=np.full(12, np.nan)), 0.2)  # a sensor glitch
+    assert ctrl.mode is Mode.DAMPING and "non-finite" in ctrl.reason and cmd.is_damping
+
+    ctrl = Go2Controller(policy, cfg)
+    ctrl.tick(_state(q, 0.0, 1, remote=msgs.Remote(keys=frozenset({"L2", "B"}))), 0.0)
+    assert ctrl.mode is Mode.DAMPING and "L2+B" in ctrl.reason
+
+
+def test_operator_inputs_change_epsilon_and_velocity_within_limits(standing_policy):
+    ctrl = Go2Controller(load_exported(standing_policy), BridgeConfig(epsilon=0.9, max_vx=1.5))
+    q = ctrl.contract.default_joint_pos
+    up = msgs.Remote(keys=frozenset({"up"}))
+    ctrl.tick(_state(q, 0.0, 1, remote=up), 0.0)
+    ctrl.tick(_state(q, 0.02, 2, remote=up), 0.02)  # held: one step only
+    assert ctrl.epsilon == pytest.approx(1.0)
+    ctrl.tick(_state(q, 0.04, 3), 0.04)
+    ctrl.tick(_state(q, 0.06, 4, remote=up), 0.06)  # pressed again: clamped to the range
+    assert ctrl.epsilon == 1.0
+    for key in "--":
+        ctrl.on_key(key, 0.1)
+    assert ctrl.epsilon == pytest.approx(0.8)
+    ctrl.tick(_state(q, 0.08, 5, remote=msgs.Remote(ly=0.5, rx=-1.0)), 0.08)
+    np.testing.assert_allclose(ctrl.velocity, [0.75, 0.0, 1.0])
+    for key in "wwwwwwwwww":
+        ctrl.on_key(key, 0.1)
+    assert ctrl.velocity[0] == pytest.approx(1.5)  # 0.75 + 1.0, clipped to max_vx
+
+
+def _break(directory: Path, tmp_path: Path, name: str, edit) -> Path:
+    out = tmp_path / name
+    shutil.copytree(directory, out)
+    edit(out)
+    return out
+
+
+def _edit_json(change):
+    def edit(d):
+        meta = json.loads((d / "policy.json").read_text())
+        change(meta)
+        (d / "policy.json").write_text(json.dumps(meta))
+    return edit
+
+
+def _wrong_shape(d):
+    torch.onnx.export(nn.Linear(50, 12), (torch.zeros(1, 50),), str(d / "policy.onnx"), input_names=["obs"],
+                      output_names=["actions"], dynamic_axes={"obs": {0: "batch"}}, dynamo=False)
+
+
+def _nan_weights(d):
+    import onnx
+    from onnx import numpy_helper
+
+    model = onnx.load(str(d / "policy.onnx"))
+    init = next(i for i in model.graph.initializer if i.name.endswith("bias") and len(i.dims) == 1)
+    init.CopyFrom(numpy_helper.from_array(np.full(tuple(init.dims), np.nan, dtype=np.float32), init.name))
+    onnx.save(model, str(d / "policy.onnx"))
+
+
+def test_bad_input_is_refused_before_any_command(standing_policy, tmp_path):
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    domain, dp = msgs.open_participant(DOMAIN + 3, "lo")
+    reader = DataReader(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_))
+    cases = [
+        (_break(standing_policy, tmp_path, "shape", _wrong_shape), {}, ContractError,
+         r"obs is tensor\(float\) \['batch', 50\]; expected float32 \[batch, 57\]"),
+        (_break(standing_policy, tmp_path, "version", _edit_json(lambda m: m.update(format="quietpaw-policy/2"))),
+         {}, ContractError, "format 'quietpaw-policy/2' is not supported"),
+        (_break(standing_policy, tmp_path, "joint", _edit_json(
+            lambda m: m["joint_names"].__setitem__(5, "FR_knee_joint"))), {}, ContractError,
+         r"joint_names lacks \['FR_calf_joint'\] and has unknown \['FR_knee_joint'\]"),
+        (standing_policy, {"epsilon": 1.2}, ContractError, r"epsilon = 1.2: expected a number in .*\[0.0, 1.0\]"),
+        (_break(standing_policy, tmp_path, "nan", _nan_weights), {}, PolicyOutputError, "non-finite actions"),
+        (standing_policy, {"vx": 3.0}, ValueError, r"vx = 3.0: expected a number within \+-1.5"),
+    ]
+    for directory, options, error, message in cases:
+        with pytest.raises(error, match=message):
+            run_deploy(directory, BridgeConfig(interface="lo", domain_id=DOMAIN + 3, **options), keyboard=False)
+    time.sleep(0.2)
+    assert reader.take(N=10) == []
+    del reader, dp, domain
+
+
+def _python(*args):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, cwd=REPO)
+
+
+def _deploy(directory, domain, *options):
+    return _python("-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "deploy", str(directory),
+                   "--interface", "lo", "--domain-id", str(domain), "--no-keyboard", "--stand-down", "0.8",
+                   "--ramp", "1.5", *options)
+
+
+def _robot(domain, report, *options):
+    return _python("-m", "quietpaw.deploy.sim_robot", "--domain-id", str(domain), "--duration", "25",
+                   "--report", str(report), *options)
+
+
+def _finish(robot, bridge, timeout=25.0):
+    out, _ = bridge.communicate(timeout=timeout)
+    robot.send_signal(signal.SIGTERM)
+    robot_out, _ = robot.communicate(timeout=10)
+    return bridge.returncode, out, robot.returncode, robot_out
+
+
+def _log(path):
+    import csv
+
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(standing_policy, tmp_path):
+    report = tmp_path / "robot.json"
+    robot = _robot(DOMAIN, report, "--tip-after", "4.0", "--remote-ly", "0:0,2:0.5")
+    bridge = _deploy(standing_policy, DOMAIN, "--epsilon", "0.4", "--duration", "7", "--log", str(tmp_path / "b.csv"))
+    rc, out, robot_rc, robot_out = _finish(robot, bridge)
+    assert robot_rc == 0, robot_out
+    assert rc == 1 and "fall: trunk tilt" in out, out  # a fault: exit code 1
+    r = json.loads(report.read_text())
+    assert r["stand_down_at"] < r["released_at"] <= r["first_command_at"]  # sport mode released first
+    assert r["ignored_in_sport_mode"] == 0 and r["bad_crc"] == 0 and r["commands"] > 200
+    trace = np.array([[np.nan if v is None else v for v in row] for row in r["trace"]], dtype=float)
+    t0 = r["first_command_at"]
+    height = lambda t: trace[np.argmin(np.abs(trace[:, 0] - t)), 1]  # noqa: E731
+    assert height(t0) < 0.15  # lying after the stand-down
+    assert height(t0 + 3.0) > 0.24  # standing after the ramp (1.5 s) and the hold
+    log = _log(tmp_path / "b.csv")
+    modes = [row["mode"] for row in log]
+    first = {m: modes.index(m) for m in ("ramp", "stand", "policy", "damping")}
+    assert first["ramp"] == 0 < first["stand"] < first["policy"] < first["damping"]
+    assert all(m == "damping" for m in modes[first["damping"]:])
+    assert {float(row["vx_cmd"]) for row in log[first["damping"] - 10:first["damping"]]} == {0.75}  # ly 0.5 x 1.5
+    assert float(log[first["policy"]]["epsilon"]) == 0.4
+    gains = trace[trace[:, 0] >= t0]  # robot time: [t, height, vx, tilt, kp mean, kd mean]
+    before, after = gains[gains[:, 0] < r["tipped_at"]], gains[gains[:, 0] >= r["tipped_at"]]
+    assert (before[:, 4] == 25.0).all()  # no damping before the shove
+    damped_at = after[after[:, 4] == 0.0][0, 0]
+    assert damped_at - r["tipped_at"] < 1.0 and after[after[:, 0] >= damped_at, 3].max() > 0.8
+    last = r["last_command"]
+    assert last["kp"] == [0.0] * 12 and last["kd"] == [3.0] * 12  # left in damping
+
+
+def test_dds_ctrl_c_leaves_the_robot_in_damping(standing_policy, tmp_path):
+    report = tmp_path / "robot.json"
+    robot = _robot(DOMAIN + 1, report)
+    bridge = _deploy(standing_policy, DOMAIN + 1)
+    time.sleep(5.0)  # start-up, stand-down and release take about 2.5 s: the loop is running by now
+    assert bridge.poll() is None
+    bridge.send_signal(signal.SIGINT)
+    rc, out, _, _ = _finish(robot, bridge)
+    assert rc == 0 and "operator interrupt (Ctrl-C)" in out, out
+    r = json.loads(report.read_text())
+    assert r["commands"] > 0 and r["last_command"]["kp"] == [0.0] * 12 and r["last_command"]["kd"] == [3.0] * 12
+
+
+@pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
+                    reason=f"no trained exported policy at {TRAINED} (set QUIETPAW_TRAINED_POLICY)")
+def test_dds_bridge_walks_forward_with_a_trained_policy(tmp_path):
+    report = tmp_path / "robot.json"
+    robot = _robot(DOMAIN + 2, report, "--remote-ly", "0:0,3.5:0.5")
+    bridge = _deploy(TRAINED, DOMAIN + 2, "--duration", "8")
+    rc, out, _, _ = _finish(robot, bridge)
+    assert rc == 0, out
+    r = json.loads(report.read_text())
+    trace = np.array([row[:3] for row in r["trace"]], dtype=float)
+    walking = trace[(trace[:, 0] > r["first_command_at"] + 5.5) & (trace[:, 0] < r["first_command_at"] + 7.5)]
+    assert walking[:, 2].mean() > 0.3 and (walking[:, 1] > 0.2).all()  # forward at 0.75 m/s commanded, upright

@@ -1,0 +1,99 @@
+"""Sim-to-sim: the exported ONNX on the full Go2 model with PD torques in the loop, schedules, CSV, CLI."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from quietpaw.cli import main
+from quietpaw.config import ConfigError
+from quietpaw.deploy.contract import ContractError, load_exported
+from quietpaw.deploy.export import export_policy
+from quietpaw.deploy.sim2sim import CSV_COLUMNS, Sim2Sim, Sim2SimConfig, parse_schedule, run_sim2sim, transfer_table
+from quietpaw.learn.config import NetworkConfig, make_train_config
+from quietpaw.learn.policy import load_policy
+from quietpaw.learn.runner import Runner
+from quietpaw.sim import go2
+
+torch.set_num_threads(1)
+NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+GO2_WEIGHT = 15.21 * 9.81  # N
+
+
+@pytest.fixture(scope="module")
+def standing_policy(tmp_path_factory):
+    """A real one-iteration CNCP checkpoint whose actor's output layer is zeroed, exported: it
+    commands the default pose whatever it sees, so the physics alone decides what happens."""
+    root = tmp_path_factory.mktemp("s2s")
+    cfg = make_train_config("cncp", iterations=1, num_envs=8, network=NET, torch_threads=1, physics_threads=1)
+    Runner.create(cfg, root / "run").learn(progress=False)
+    policy = load_policy(root / "run" / "last.pt")
+    with torch.no_grad():
+        policy.actor.mean_net[-1].weight.zero_()
+        policy.actor.mean_net[-1].bias.zero_()
+    export_policy(policy, root / "export")
+    return root / "export"
+
+
+def test_parse_schedule_accepts_increasing_events_and_names_bad_ones():
+    assert parse_schedule("0:1.0, 10:0.0,12.5:0.25") == ((0.0, 1.0), (10.0, 0.0), (12.5, 0.25))
+    for text, message in (("0:1,x", "'x' is not TIME:VALUE"), ("0:1,5", "'5' is not TIME:VALUE"),
+                          ("5:1,2:0", "times must increase"), ("-1:0.5", "time >= 0"), ("0:nan", "finite")):
+        with pytest.raises(ConfigError, match=message):
+            parse_schedule(text, "--epsilon-schedule")
+
+
+def test_actuators_are_torque_motors_with_the_motor_limits(standing_policy):
+    sim = Sim2Sim(load_exported(standing_policy), Sim2SimConfig(duration_s=1.0, settle_s=0.5))
+    m = sim.model
+    assert sim.decimation == 10 and m.opt.timestep == pytest.approx(0.002)
+    np.testing.assert_array_equal(m.actuator_gainprm[:, 0], 1.0)
+    np.testing.assert_array_equal(m.actuator_biasprm[:, :3], 0.0)
+    limits = [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES]
+    np.testing.assert_allclose(m.actuator_ctrlrange[sim.act, 1], limits)
+
+
+def test_full_model_stands_on_pd_torques_and_logs_forces_cost_and_schedule(standing_policy, tmp_path):
+    cfg = Sim2SimConfig(duration_s=3.0, settle_s=1.5, vx=1.0, epsilon_schedule=parse_schedule("0:1.0,2:0.0"))
+    result = run_sim2sim(load_exported(standing_policy), cfg)
+    result.write_csv(tmp_path / "log.csv")
+    with open(tmp_path / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == CSV_COLUMNS and len(rows) == 150
+    assert not result.fell
+    late = [r for r in rows if float(r["t"]) > 1.5]
+    height = np.mean([float(r["base_height"]) for r in late])
+    assert 0.25 < height < 0.29  # documented: 0.27 m on scene.xml
+    support = np.mean([sum(float(r[f"force_{f}"]) for f in go2.FEET) for r in late])
+    assert abs(support - GO2_WEIGHT) < 0.2 * GO2_WEIGHT
+    assert 0.02 < result.summary["cost"] < 0.15  # standing costs ~0.055
+    assert result.summary["tracking_error"] == pytest.approx(1.0, abs=0.1)  # commanded 1 m/s, stands
+    eps = {round(float(r["t"]), 2): float(r["epsilon"]) for r in rows}
+    assert eps[2.0] == 1.0 and eps[2.02] == 0.0 and eps[3.0] == 0.0
+
+
+def test_transfer_table_covers_both_models_and_three_epsilons(standing_policy):
+    rows = transfer_table(load_exported(standing_policy), duration_s=1.0, settle_s=0.5)
+    assert [(r["model"].split(",")[0], r["epsilon"]) for r in rows] == [
+        (f"{scene}.xml", e) for scene in ("scene_mjx", "scene") for e in (0.0, 0.5, 1.0)]
+    assert all(0 < r["cost"] < 1 and not r["fell"] for r in rows)
+
+
+def test_bad_inputs_are_refused_before_simulating(standing_policy):
+    policy = load_exported(standing_policy)
+    with pytest.raises(ContractError, match=r"epsilon = 1.5: expected a number in the policy's range \[0.0, 1.0\]"):
+        Sim2Sim(policy, Sim2SimConfig(epsilon=1.5))
+    with pytest.raises(ContractError, match="epsilon = -0.5"):
+        Sim2Sim(policy, Sim2SimConfig(epsilon_schedule=((0.0, 0.5), (1.0, -0.5))))
+    with pytest.raises(ConfigError, match="whole multiple"):
+        Sim2Sim(policy, Sim2SimConfig(physics_dt=0.003))
+
+
+def test_cli_sim2sim_writes_the_csv(standing_policy, tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    args = ["sim2sim", str(standing_policy), "--duration", "1", "--settle", "0.5", "--vx", "0.5", "--csv", str(out)]
+    assert main(args) == 0
+    assert out.is_file() and "tracking error" in capsys.readouterr().out
+    assert main(["sim2sim", str(standing_policy), "--epsilon-schedule", "0:2.0", "--csv", str(out)]) == 2
+    assert "epsilon = 2.0" in capsys.readouterr().err
