@@ -13,7 +13,7 @@ endif
 # Two physics threads and two torch threads on a 2-core machine unless told otherwise.
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test demo bench clean
+.PHONY: install test demo bench gl-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -28,11 +28,15 @@ install: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-# Placeholder until the trained-policy demo lands: environment throughput and fidelity.
+# Offscreen rendering for the demo video: MuJoCo's EGL backend needs the system EGL library
+# and Mesa drivers (Debian/Ubuntu: `sudo make gl-deps`). Without them `make demo` still
+# writes the table and plots and says why there is no video.
+gl-deps:
+	apt-get install -y --no-install-recommends libegl1 libgl1-mesa-dri
+
+# The trained-policy demo into demo-output/: table, Pareto and epsilon plots, video.
 demo: $(STAMP)
-	@echo "quietpaw demo: placeholder (no shipped policy yet): environment benchmark and fidelity check"
-	$(VENV)/bin/quietpaw bench env --num-envs 256 --steps 50
-	$(PY) benchmarks/fidelity.py --solver
+	$(VENV)/bin/quietpaw demo --policy policies/cncp-flat --out demo-output
 
 bench: $(STAMP)
 	$(VENV)/bin/quietpaw bench env --num-envs 1024 --steps 200

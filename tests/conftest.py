@@ -1,14 +1,9 @@
-"""Shared fixtures: the Go2 model must be reachable (MENAGERIE_ROOT offline)."""
+"""Shared set-up: headless rendering chosen before mujoco is imported; one torch thread."""
 
-import os
+from quietpaw.demo.gl import prefer_headless
 
-import pytest
-import torch
+prefer_headless()  # MUJOCO_GL is read once, at mujoco's first import
+
+import torch  # noqa: E402
 
 torch.set_num_threads(1)
-
-
-def pytest_collection_modifyitems(config, items):
-    # Nothing to skip: the model is required. Fail early with a clear message instead.
-    if not os.environ.get("MENAGERIE_ROOT"):
-        import mujoco_menagerie  # noqa: F401  (online machines download the model)

@@ -6,13 +6,15 @@ prefer_headless()  # before mujoco is imported, so the rendering tests can use E
 
 import json  # noqa: E402
 import math  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import matplotlib.image  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
-from PIL import Image  # noqa: E402
 
 from quietpaw.audio.synth import ContactLog, db_proxy  # noqa: E402
 from quietpaw.cli import main  # noqa: E402
@@ -25,6 +27,7 @@ from quietpaw.demo.policies import checkpoint_path, load_conditioned, load_play_
 from quietpaw.demo.render import RenderConfig  # noqa: E402
 from quietpaw.demo.results import TABLE_COLUMNS  # noqa: E402
 from quietpaw.demo.runner import DemoConfig, run_demo  # noqa: E402
+from quietpaw.demo.verify import verify_demo_output, video_frames  # noqa: E402
 from quietpaw.demo.video_file import video_format, write_video  # noqa: E402
 from quietpaw.learn.config import NetworkConfig, make_train_config  # noqa: E402
 from quietpaw.learn.runner import Runner  # noqa: E402
@@ -62,7 +65,7 @@ def clips(cncp):
 
 def test_run_demo_writes_valid_outputs(cncp, tmp_path):
     cfg = DemoConfig(epsilons=(0.0, 1.0), speeds=(0.5, 1.5), episodes=1, duration_s=1.0, settle_s=0.4,
-                     physics_threads=1, video=GL_REASON is None, clip=ClipConfig(seconds=0.4),
+                     physics_threads=1, video=True, clip=ClipConfig(seconds=0.4),
                      render=SMALL_FRAMES)
     said = []
     result = run_demo(cncp, tmp_path, cfg, progress=False, echo=said.append)
@@ -88,21 +91,19 @@ def test_run_demo_writes_valid_outputs(cncp, tmp_path):
     if GL_REASON is None:
         frames = 2 * (20 // 2)  # two clips of 0.4 s at 50 Hz, every 2nd step
         assert result.video is not None and result.video_note is None and result.video.stat().st_size > 0
-        assert count_frames(result.video) == frames
+        assert video_frames(result.video) == frames
     else:
         assert result.video is None and "OpenGL" in result.video_note and "libegl1" in result.video_note
     assert summary["video_note"] == result.video_note
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
 
-
-def count_frames(path: Path) -> int:
-    if path.suffix == ".gif":
-        with Image.open(path) as gif:
-            return gif.n_frames
-    import imageio.v2 as imageio
-
-    with imageio.get_reader(path) as reader:
-        return reader.count_frames()
+    # what a new user's check of the folder finds: nothing, except a quiet-enough verdict it does not have
+    assert verify_demo_output(tmp_path, require_quieter=False) == []
+    assert bool(verify_demo_output(tmp_path)) == (not all(result.quieter.values()))
+    (tmp_path / "pareto.png").write_bytes(b"not a png")
+    (tmp_path / "table.md").write_text("| epsilon | cost |\n")
+    problems = verify_demo_output(tmp_path, require_quieter=False)
+    assert len(problems) == 2 and "pareto.png does not decode" in problems[0] and "table.md" in problems[1]
 
 
 def test_demo_cli_prints_the_table(cncp, tmp_path, capsys):
@@ -152,6 +153,7 @@ def test_shipped_policy_is_quieter_at_epsilon_0(tmp_path):
     cfg = DemoConfig(epsilons=(0.0, 1.0), episodes=1, duration_s=6.0, physics_threads=1, video=False)
     result = run_demo(SHIPPED, tmp_path, cfg, progress=False, echo=lambda text: None)
     assert result.quieter and all(result.quieter.values()), result.table
+    assert verify_demo_output(tmp_path) == []
 
 
 # ---------------------------------------------------------------- clips and the noise meter
@@ -221,7 +223,7 @@ def test_write_video_round_trip(tmp_path, fmt):
         pytest.skip("imageio-ffmpeg is not installed")
     frames = [np.full((64, 96, 3), 20 * i, dtype=np.uint8) for i in range(12)]
     path = write_video(iter(frames), tmp_path / "clip", fps=25, fmt=fmt)
-    assert path == tmp_path / f"clip.{fmt}" and count_frames(path) == 12
+    assert path == tmp_path / f"clip.{fmt}" and video_frames(path) == 12
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
     with pytest.raises(ValueError, match="no frames"):
         write_video(iter([]), tmp_path / "empty", fps=25, fmt=fmt)
@@ -300,3 +302,18 @@ def test_quieter_verdict_compares_what_the_table_shows():
     rows = demo_table(cells).splitlines()[2:]
     assert rows[0].startswith("| 0 | 1 | 0.0612 ± 0.0010 | — | 0.200 | 0/2 |")
     assert [r.split("|")[1].strip() for r in rows] == ["0", "0.5", "1", "0", "1"]  # by vx, then epsilon
+
+
+def test_demo_without_opengl_still_writes_table_and_plots(cncp, tmp_path):
+    # MUJOCO_GL=disable: mujoco imports but has no OpenGL at all, on any machine.
+    cmd = [sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "demo",
+           "--policy", str(cncp), "--out", str(tmp_path), "--epsilons", "0", "1", "--speeds", "1", "--episodes", "1",
+           "--duration", "2.1", "--clip-seconds", "0.2", "--no-progress", "--torch-threads", "1",
+           "--physics-threads", "1"]
+    done = subprocess.run(cmd, env={**os.environ, "MUJOCO_GL": "disable"}, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "no video: no OpenGL backend" in done.stdout and "apt-get install libegl1" in done.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["epsilon_curves.png", "pareto.png", "summary.json",
+                                                          "table.md"]
+    assert "MUJOCO_GL=disable" in json.loads((tmp_path / "summary.json").read_text())["video_note"]

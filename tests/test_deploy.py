@@ -299,14 +299,23 @@ def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(stan
 def test_dds_ctrl_c_leaves_the_robot_in_damping(standing_policy, tmp_path):
     report = tmp_path / "robot.json"
     robot = _robot(DOMAIN + 1, report)
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    domain, dp = msgs.open_participant(DOMAIN + 1, "lo")
+    commands = DataReader(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_))
     bridge = _deploy(standing_policy, DOMAIN + 1)
-    time.sleep(5.0)  # start-up, stand-down and release take about 2.5 s: the loop is running by now
+    deadline = time.monotonic() + 15
+    while not commands.take(N=1) and time.monotonic() < deadline:  # the control loop has started
+        time.sleep(0.05)
+    time.sleep(1.0)
     assert bridge.poll() is None
     bridge.send_signal(signal.SIGINT)
     rc, out, _, _ = _finish(robot, bridge)
     assert rc == 0 and "operator interrupt (Ctrl-C)" in out, out
     r = json.loads(report.read_text())
     assert r["commands"] > 0 and r["last_command"]["kp"] == [0.0] * 12 and r["last_command"]["kd"] == [3.0] * 12
+    del commands, dp, domain
 
 
 @pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
@@ -318,6 +327,9 @@ def test_dds_bridge_walks_forward_with_a_trained_policy(tmp_path):
     rc, out, _, _ = _finish(robot, bridge)
     assert rc == 0, out
     r = json.loads(report.read_text())
-    trace = np.array([row[:3] for row in r["trace"]], dtype=float)
-    walking = trace[(trace[:, 0] > r["first_command_at"] + 5.5) & (trace[:, 0] < r["first_command_at"] + 7.5)]
-    assert walking[:, 2].mean() > 0.3 and (walking[:, 1] > 0.2).all()  # forward at 0.75 m/s commanded, upright
+    trace = np.array([row[:3] for row in r["trace"]], dtype=float)  # t, height, forward speed (world x)
+    t = trace[:, 0] - r["first_command_at"]
+    idle = trace[(t > 2.7) & (t < 3.5)]  # policy running (from 2.5 s), no velocity command yet
+    walking = trace[(t > 5.5) & (t < 7.5)]  # 0.75 m/s commanded from 3.5 s
+    assert walking[:, 2].mean() > 0.2 and walking[:, 2].mean() - idle[:, 2].mean() > 0.15
+    assert (walking[:, 1] > 0.2).all()  # upright

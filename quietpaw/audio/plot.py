@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import io
 import os
-from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from quietpaw.audio.spl import SplReport
-from quietpaw.config import atomic_write_bytes
-
-DPI = 120  # dots per inch of the image
+from quietpaw.plotting import save_figure
 
 
 def plot_timeline(report: SplReport, path: str | os.PathLike) -> None:
@@ -22,12 +17,7 @@ def plot_timeline(report: SplReport, path: str | os.PathLike) -> None:
     The scale starts 10 dB below the quietest recorded window. The image format follows
     the suffix (.png, .pdf, .svg, ...); the file is written atomically.
     """
-    path = Path(path)
-    fmt = path.suffix.lstrip(".").lower()
     fig = Figure(figsize=(7.0, 3.2), layout="constrained")
-    supported = FigureCanvasAgg(fig).get_supported_filetypes()
-    if fmt not in supported:
-        raise ValueError(f"plot file {path}: suffix {path.suffix!r} is not one of {sorted(supported)}")
     ax = fig.subplots()
     t, raw = _series(report.timeline_raw)
     ax.plot(t, raw, color="0.55" if report.background else "C0", lw=1.0, label="as recorded")
@@ -44,9 +34,7 @@ def plot_timeline(report: SplReport, path: str | os.PathLike) -> None:
     ax.set_ylabel(f"level (dB{'A' if report.weighting == 'A' else ''} SPL)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=DPI)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 def _series(timeline: list[tuple[float, float | None]]) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ import importlib
 import sys
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
-COMMANDS = ("bench", "report", "audio", "train", "eval", "export", "sim2sim", "deploy", "demo", "play")
+COMMANDS = ("train", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

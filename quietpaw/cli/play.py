@@ -8,7 +8,8 @@ import argparse
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "play", help="watch a policy in the MuJoCo viewer; keys change epsilon and speed live",
-        description="Run a policy on flat ground in the interactive MuJoCo viewer (needs a display), in real time, "
+        description="Run a policy in the interactive MuJoCo viewer (needs a display), in real time, on the terrain "
+                    "it was trained on (flat for an exported policy), "
                     "with its epsilon, velocity command and noise cost shown on screen. Keys: Page Up / Page Down "
                     "epsilon +-0.1; Up / Down forward speed +-0.25 m/s; Left / Right yaw rate +-0.2 rad/s; "
                     "Space pause; Backspace restart. RUN_OR_EXPORT_DIR is a training run directory (last.pt), "

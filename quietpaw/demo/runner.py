@@ -23,14 +23,23 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 
+from tqdm import tqdm
+
 from quietpaw.config import ConfigError, atomic_write_bytes, save_json, to_dict
-from quietpaw.demo.clip import ClipConfig
+from quietpaw.demo.clip import ClipConfig, record_clips
+from quietpaw.demo.figures import epsilon_figure, pareto_figure
+from quietpaw.demo.gl import unavailable_reason
 from quietpaw.demo.policies import load_conditioned
-from quietpaw.demo.render import RenderConfig
+from quietpaw.demo.render import ClipRenderer, RenderConfig
 from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
+from quietpaw.demo.video_file import write_video
 from quietpaw.evaluate.report import METHODS
+from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
+from quietpaw.learn.policy import LoadedPolicy
+from quietpaw.task.config import EnvConfig
 
 VIDEO_EPSILONS = (1.0, 0.0)  # the clips, in this order: unconstrained, then quietest
 HYPERVOLUME_REF = (1.0, 1.5)  # (normalized cost, tracking error m/s), the report's reference point
@@ -66,8 +75,6 @@ class DemoConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self) -> None:
-        from quietpaw.evaluate.rollout_grid import GridConfig
-
         # The grid's own checks (epsilons in [0, 1], distinct finite speeds, episodes, times, surface).
         GridConfig(epsilons=tuple(self.epsilons), speeds=tuple(self.speeds), episodes=self.episodes,
                    duration_s=self.duration_s, settle_s=self.settle_s, surface=self.surface, seed=self.seed)
@@ -104,11 +111,6 @@ def run_demo(policy_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: De
              progress: bool = True, echo: Callable[[str], None] = print) -> DemoResult:
     """Roll `policy_path` (checkpoint, shipped policy or run directory) out on `cfg` and write
     the demo's files into `out_dir`; `echo` receives the table and notes as they come."""
-    from tqdm import tqdm
-
-    from quietpaw.demo.figures import epsilon_figure, pareto_figure
-    from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
-
     t0 = time.perf_counter()
     policy = load_conditioned(policy_path)
     out = Path(out_dir)
@@ -138,7 +140,7 @@ def run_demo(policy_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: De
         bar.clear()
         echo(table)
         echo(_verdict(quieter))
-        video, note = None, "video off" if not cfg.video else None
+        video, note = None, "video off"
         if cfg.video:
             bar.set_postfix_str("video")
             video, note = _video(policy, env, cfg, out, bar.update)
@@ -162,19 +164,12 @@ def _verdict(quieter: dict[float, bool]) -> str:
     return f"quieter at the smallest epsilon than at the largest? {lo_hi}"
 
 
-def _video(policy, env, cfg: DemoConfig, out: Path, on_step: Callable[[int], None]) -> tuple[Path | None, str | None]:
+def _video(policy: LoadedPolicy, env: EnvConfig, cfg: DemoConfig, out: Path, on_step: Callable[[int], None]
+           ) -> tuple[Path | None, str | None]:
     """Record, render and write the clips; (path, None), or (None, why not) without OpenGL."""
-    from quietpaw.demo.gl import unavailable_reason
-
     reason = unavailable_reason()
     if reason:
         return None, reason
-    from itertools import chain
-
-    from quietpaw.demo.clip import record_clips
-    from quietpaw.demo.render import ClipRenderer
-    from quietpaw.demo.video_file import write_video
-
     recording = record_clips(policy, env, VIDEO_EPSILONS, cfg.clip_vx, cfg.clip, cfg.physics_threads, on_step)
     with ClipRenderer(recording.model, cfg.render) as renderer:
         frames = chain.from_iterable(renderer.clip_frames(c, on_step) for c in recording.clips)

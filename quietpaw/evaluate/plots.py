@@ -6,7 +6,6 @@ with matplotlib's object API (no global pyplot state) and writes it atomically.
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -15,10 +14,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from quietpaw.config import atomic_write_bytes
 from quietpaw.evaluate.pareto import pareto_front
-
-DPI = 120  # dots per inch of every PNG
+from quietpaw.plotting import save_figure
 
 
 @dataclass(frozen=True)
@@ -28,13 +25,6 @@ class Curve:
     epsilon: np.ndarray
     mean: np.ndarray
     std: np.ndarray
-
-
-def save_png(fig: Figure, path: Path) -> None:
-    """Render `fig` to PNG in memory, then write it atomically to `path`."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def plot_pareto_grid(
@@ -68,7 +58,7 @@ def plot_pareto_grid(
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=max(1, len(labels)))
     fig.suptitle(title)
-    save_png(fig, path)
+    save_figure(fig, path)
 
 
 def _draw_front(ax, points: np.ndarray, ref: tuple[float, float], color: str, label: str) -> None:
@@ -108,7 +98,7 @@ def plot_cost_vs_impacts(
         ax.set_ylabel("normalized cost")
         ax.legend(fontsize="small")
     fig.suptitle("Normalized cost against impact speed and impact force")
-    save_png(fig, path)
+    save_figure(fig, path)
 
 
 def _draw_trend(ax, x: np.ndarray, y: np.ndarray) -> None:
@@ -150,4 +140,4 @@ def plot_epsilon_curves(
         ax.set_ylabel(ylabel)
         ax.legend(fontsize="small")
     fig.suptitle(title)
-    save_png(fig, path)
+    save_figure(fig, path)

@@ -1,0 +1,20 @@
+"""`quietpaw curves`: learning-curve figure of one or more training runs."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("curves", help="plot training curves from run directories")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="training run directories (with metrics.csv)")
+    p.add_argument("--out", required=True, help="image file to write (.png, .pdf, .svg)")
+    p.add_argument("--smooth", type=int, default=10, help="moving-average window in iterations")
+    p.set_defaults(func=_curves)
+
+
+def _curves(args: argparse.Namespace) -> int:
+    from quietpaw.learn.curves import plot_curves
+
+    print(plot_curves(args.runs, args.out, args.smooth))
+    return 0
