@@ -8,12 +8,15 @@ saved with a run can always be reloaded exactly, and a typo never passes silentl
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
 import json
 import os
 import tempfile
 import typing
 from pathlib import Path
+from collections.abc import Iterable, Sequence
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -116,6 +119,15 @@ def save_json(path: str | os.PathLike, obj: Any) -> None:
     if dataclasses.is_dataclass(obj):
         obj = to_dict(obj)
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+
+
+def save_csv(path: str | os.PathLike, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    """Atomically write a CSV file: `header`, then one line per row."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())
 
 
 def load_json(path: str | os.PathLike, cls: type[T] | None = None) -> Any:

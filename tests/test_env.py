@@ -52,7 +52,7 @@ def drop_cost(extra_height: float) -> tuple[float, float]:
     env.reset()
     costs, speeds = [], []
     for _ in range(50):
-        s = env.step(torch.zeros(1, 12))
+        env.step(torch.zeros(1, 12))
         costs.append(env.last_substep_cost.max())
         speeds.append(env.last_impact_speed.max())
     return float(np.max(costs)), float(np.max(speeds))

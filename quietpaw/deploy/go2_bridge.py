@@ -22,9 +22,7 @@ epsilon_step, clamped to the policy's range.
 
 from __future__ import annotations
 
-import csv
 import enum
-import io
 import json
 import math
 import os
@@ -37,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quietpaw.config import ConfigError, atomic_write_bytes
+from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import (ContractError, ExportedPolicy, Measured, PolicyOutputError, load_exported,
                                      projected_gravity)
 from quietpaw.deploy.safety import JointCommand, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
@@ -389,11 +387,7 @@ class DeployResult:
     log: list[tuple]
 
     def write_log(self, path: str | os.PathLike) -> None:
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(LOG_COLUMNS)
-        writer.writerows(self.log)
-        atomic_write_bytes(path, buf.getvalue().encode())
+        save_csv(path, LOG_COLUMNS, self.log)
 
 
 def _send_damping(link: DdsLink, controller: Go2Controller, seconds: float, dt: float) -> None:

@@ -11,8 +11,6 @@ policy.json) from every physics step. One CSV row per policy step.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
 import time
@@ -21,7 +19,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from quietpaw.config import ConfigError, atomic_write_bytes
+from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import ExportedPolicy, Measured, projected_gravity
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
@@ -102,11 +100,7 @@ class Sim2SimResult:
     summary: dict[str, float]
 
     def write_csv(self, path: str | os.PathLike) -> None:
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(CSV_COLUMNS)
-        writer.writerows([f"{v:.6g}" for v in row] for row in self.rows)
-        atomic_write_bytes(path, buf.getvalue().encode())
+        save_csv(path, CSV_COLUMNS, ([f"{v:.6g}" for v in row] for row in self.rows))
 
 
 class Sim2Sim:

@@ -14,9 +14,7 @@ column: docs/evaluation.md, "Running the evaluation".
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import math
 import os
 import time
@@ -28,12 +26,11 @@ import numpy as np
 import torch
 
 from quietpaw.audio.synth import ContactLog, db_proxy, get_surface
-from quietpaw.config import ConfigError, atomic_write_bytes, save_json, to_dict
+from quietpaw.config import ConfigError, save_csv, save_json, to_dict
 from quietpaw.evaluate.report import CSV_NAME
 from quietpaw.learn.policy import LoadedPolicy, load_policy
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import check_kind
-from quietpaw.task import commands as C
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
@@ -443,12 +440,8 @@ def evaluate_runs(runs: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
 
 def write_eval_csv(path: Path, rows: Sequence[dict]) -> None:
     """Write rows atomically in COLUMNS order; NaN becomes an empty cell (the report reads it as NaN)."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(COLUMNS)
-    for row in rows:
-        writer.writerow(["" if isinstance(row[c], float) and math.isnan(row[c]) else row[c] for c in COLUMNS])
-    atomic_write_bytes(path, buf.getvalue().encode())
+    save_csv(path, COLUMNS, (["" if isinstance(row[c], float) and math.isnan(row[c]) else row[c] for c in COLUMNS]
+                             for row in rows))
 
 
 def _json_safe(value):

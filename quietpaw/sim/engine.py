@@ -13,8 +13,6 @@ from typing import Protocol
 
 import numpy as np
 
-from quietpaw.sim import go2  # noqa: F401  (TOUCH_BODIES, referenced in docs)
-
 
 @dataclass
 class Substeps:
@@ -24,7 +22,7 @@ class Substeps:
     contact_force: (N, S, 4) contact force magnitude per foot (N).
     foot_vel: (N, S, 4, 3) world-frame foot-site velocity (m/s).
     foot_pos: (N, S, 4, 3) world-frame foot-site position (m).
-    body_touch: (N, len(go2.TOUCH_BODIES)) bool, that body (trunk, hips, thighs) touched
+    body_touch: (N, len(quietpaw.sim.go2.TOUCH_BODIES)) bool, that body (trunk, hips, thighs) touched
         something during the step.
     diverged: (N,) bool, the simulation became invalid (NaN state or solver warning).
     """

@@ -9,7 +9,7 @@ body_height (m, offset from the nominal trunk height).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
