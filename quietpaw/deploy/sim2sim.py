@@ -3,7 +3,7 @@ full `scene.xml` Go2 at a finer physics step, PD torques computed in the loop, e
 changeable while it runs.
 
 The model is the project's (`go2.build_spec`, actuators made torque motors by
-`go2.use_torque_motors`); every physics step applies tau = clip(kp (q* - q) - kd qd, +-limit)
+`go2.torque_motor_model`); every physics step applies tau = clip(kp (q* - q) - kd qd, +-limit)
 with the policy's gains, as the robot's motor drivers do, and the policy runs at the contract's
 control period. The noise cost is the project's (`quietpaw.task.cost`, constants from
 policy.json) from every physics step. One CSV row per policy step.
@@ -116,13 +116,10 @@ class Sim2Sim:
         self.initial_epsilon = c.check_epsilon(cfg.epsilon)
         for _, value in cfg.epsilon_schedule:
             c.check_epsilon(value)
-        spec = go2.build_spec(go2.SimConfig(scene=cfg.scene, timestep_s=cfg.physics_dt))
-        go2.use_torque_motors(spec)
-        self.model = spec.compile()
+        self.model = go2.torque_motor_model(cfg.scene, cfg.physics_dt)
         self.data = mujoco.MjData(self.model)
         ix = go2.ModelIndex.of(self.model)
-        order = [go2.JOINT_NAMES.index(n) for n in c.joint_names]  # action index -> model joint, by name
-        self.qpos_adr, self.qvel_adr, self.act = ix.joint_qpos[order], ix.joint_qvel[order], ix.actuator[order]
+        self.qpos_adr, self.qvel_adr, self.act = ix.joints(c.joint_names)  # action order, by name
         self.index = ix
         self.cost_cfg = cost_mod.CostConfig(**c.noise_cost)
 

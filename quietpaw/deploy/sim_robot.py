@@ -94,13 +94,11 @@ class SimGo2:
         from cyclonedds.util import duration
 
         self.cfg = cfg
-        spec = go2.build_spec(go2.SimConfig(scene=cfg.scene, timestep_s=cfg.physics_dt))
-        go2.use_torque_motors(spec)
-        self.model = spec.compile()
+        self.model = go2.torque_motor_model(cfg.scene, cfg.physics_dt)
         self.data = mujoco.MjData(self.model)
         ix = go2.ModelIndex.of(self.model)
         order = [go2.JOINT_NAMES.index(n) for n in msgs.MOTOR_JOINTS]  # motor slot -> model joint, by name
-        self.qpos_adr, self.qvel_adr, self.act = ix.joint_qpos[order], ix.joint_qvel[order], ix.actuator[order]
+        self.qpos_adr, self.qvel_adr, self.act = ix.joints(msgs.MOTOR_JOINTS)
         self.contact, self.base = ix.contact, ix.base_body
         self.limit = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in msgs.MOTOR_JOINTS])
         self.default = go2.DEFAULT_JOINT_POS[order]

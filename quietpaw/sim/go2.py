@@ -157,18 +157,20 @@ def build_spec(sim: SimConfig, terrain: str = "flat",
     return spec
 
 
-def use_torque_motors(spec: mujoco.MjSpec) -> None:
-    """Make the PD position actuators of `build_spec` direct torque motors, in place.
+def torque_motor_model(scene: str, timestep_s: float) -> mujoco.MjModel:
+    """The Go2 of `build_spec` (flat ground) with direct torque motors instead of PD actuators.
 
     For loops that compute the PD torque themselves, as the real motor drivers do (sim-to-sim,
     the simulated DDS robot): each actuator keeps its name and joint, ctrl becomes the joint
     torque (N m), limited to the motor's torque range.
     """
+    spec = build_spec(SimConfig(scene=scene, timestep_s=timestep_s))
     for act in spec.actuators:
         lo, hi = act.forcerange
         act.set_to_motor()
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.ctrlrange = [lo, hi]
+    return spec.compile()
 
 
 @dataclass(frozen=True)
@@ -186,6 +188,11 @@ class ModelIndex:
     base_body: int
     floor_geom: int
     mass: float  # total mass (kg)
+
+    def joints(self, names) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(qpos addresses, qvel addresses, actuator ids) of the joints `names`, in that order."""
+        order = [JOINT_NAMES.index(n) for n in names]
+        return self.joint_qpos[order], self.joint_qvel[order], self.actuator[order]
 
     @staticmethod
     def of(model: mujoco.MjModel) -> "ModelIndex":
