@@ -8,7 +8,7 @@ import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
-from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint
+from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from quietpaw.learn.config import CurriculumConfig, NetworkConfig, make_train_config
 from quietpaw.learn.curriculum import gait_reward_scale
 from quietpaw.learn.policy import load_policy
@@ -34,6 +34,24 @@ def iterations_in_csv(run_dir) -> list[int]:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == COLUMNS
     return [int(r[0]) for r in rows[1:]]
+
+
+def test_resume_keeps_the_command_curriculum_it_had_reached(trained, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained[0], run_dir)
+    ckpt = load_checkpoint(run_dir / "last.pt")
+    start = make_train_config("cncp").env.commands.curriculum_start_vx
+    assert tuple(ckpt["trainer"]["env"]["commands"]["vx_range"]) == start  # 2 iterations: not widened yet
+    ckpt["trainer"]["env"]["commands"].update(vx_range=[-0.5, 1.75], episodes=100)  # as if it had widened
+    save_checkpoint(run_dir / "last.pt", ckpt)
+
+    runner = Runner.resume(run_dir, iterations=3)
+    try:
+        sampler = runner.setup().env.commands_sampler
+        assert sampler.vx_range == (-0.5, 1.75) and sampler.state_dict()["episodes"] == 100
+        assert sampler.sample(4000)[:, 0].max() > 1.5  # commands beyond the start range's 1.0 m/s
+    finally:
+        runner.close()
 
 
 def test_resume_continues_at_the_checkpoint_with_identical_optimizer_state(trained, tmp_path):

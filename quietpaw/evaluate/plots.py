@@ -49,7 +49,7 @@ def plot_pareto_grid(
     for ax, (vx, series) in zip(axes, sorted(panels.items())):
         for label, points in series.items():
             _draw_front(ax, points, ref, colors[label], label)
-        ax.plot(*ref, marker="x", color="black", linestyle="none")
+        _zoom_to_points(ax, np.concatenate(list(series.values())), ref)
         ax.set_title(f"vx = {vx:g} m/s")
         ax.set_xlabel("normalized cost")
         ax.set_ylabel("tracking error (m/s)")
@@ -71,6 +71,21 @@ def _draw_front(ax, points: np.ndarray, ref: tuple[float, float], color: str, la
         xs = np.append(inside[:, 0], ref[0])
         ys = np.append(inside[:, 1], inside[-1, 1])
         ax.fill_between(xs, ys, ref[1], step="post", color=color, alpha=0.15, linewidth=0)
+
+
+def _zoom_to_points(ax, points: np.ndarray, ref: tuple[float, float], pad: float = 0.15) -> None:
+    """Limit the view to the points (fronts usually fill a corner of the reference box) and
+    show the reference point, or where it lies when it is outside the view."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(hi - lo, 0.05 * np.maximum(np.abs(hi), 1e-3))
+    lo, hi = lo - pad * span, np.minimum(hi + pad * span, np.asarray(ref) + pad * span)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    if np.all(np.asarray(ref) <= hi):
+        ax.plot(*ref, marker="x", color="black", linestyle="none")
+    else:
+        ax.annotate(f"reference ({ref[0]:g}, {ref[1]:g}) ↗", xy=(0.98, 0.97), xycoords="axes fraction",
+                    ha="right", va="top", fontsize=8, color="0.3")
 
 
 def plot_cost_vs_impacts(
@@ -120,7 +135,7 @@ def plot_epsilon_curves(
 ) -> None:
     """Normalized cost and tracking error against epsilon per label, ± std bands over seeds.
 
-    The cost panel also draws the constraint line cost = epsilon.
+    The cost panel also draws the constraint line cost = epsilon, and its y-axis spans the costs.
     """
     if not cost and not tracking:
         raise ValueError(f"{title}: no epsilon curves to plot")
@@ -139,5 +154,10 @@ def plot_epsilon_curves(
         ax.set_xlabel("ε (noise constraint)")
         ax.set_ylabel(ylabel)
         ax.legend(fontsize="small")
+    if cost:  # zoom on the costs: they may span a small part of [0, 1] that the ε line would squash
+        lo = min(float(np.min(c.mean - c.std)) for c in cost.values())
+        hi = max(float(np.max(c.mean + c.std)) for c in cost.values())
+        pad = 0.25 * max(hi - lo, 0.01)
+        ax_cost.set_ylim(max(0.0, lo - pad), min(1.05, hi + pad))
     fig.suptitle(title)
     save_figure(fig, path)

@@ -163,7 +163,7 @@ class Trainer:
     def state_dict(self) -> dict:
         return {"model": self.model.state_dict(), "ppo": self.ppo.state_dict(),
                 "lagrange": self.lagrange.state_dict() if self.lagrange is not None else None,
-                "generator": self.generator.get_state()}
+                "generator": self.generator.get_state(), "env": self.env.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
         self.model.load_state_dict(state["model"])
@@ -171,3 +171,5 @@ class Trainer:
         if self.lagrange is not None:
             self.lagrange.load_state_dict(state["lagrange"])
         self.generator.set_state(state["generator"])
+        if "env" in state:  # checkpoints written before the curriculum was saved restart it
+            self.env.load_state_dict(state["env"])

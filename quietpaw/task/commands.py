@@ -98,6 +98,17 @@ class CommandSampler:
                 self.vx_range = (max(c.vx[0], lo - c.curriculum_step), min(c.vx[1], hi + c.curriculum_step))
             self._tracking_sum, self._episodes = 0.0, 0
 
+    def state_dict(self) -> dict:
+        """The curriculum's progress, so that a resumed run goes on with the range it had reached."""
+        return {"vx_range": list(self.vx_range), "tracking_sum": self._tracking_sum, "episodes": self._episodes}
+
+    def load_state_dict(self, state: dict) -> None:
+        lo, hi = (float(v) for v in state["vx_range"])
+        if not (self.cfg.vx[0] <= lo <= hi <= self.cfg.vx[1]):
+            raise ConfigError(f"saved curriculum vx range {(lo, hi)} must lie within commands.vx {self.cfg.vx}")
+        self.vx_range = (lo, hi)
+        self._tracking_sum, self._episodes = float(state["tracking_sum"]), int(state["episodes"])
+
     def sample(self, k: int) -> np.ndarray:
         c, u = self.cfg, self.rng.uniform
         cmd = np.empty((k, len(COMMAND_NAMES)))

@@ -250,6 +250,13 @@ class Go2Env:
                           torch.from_numpy(cost.astype(np.float32)), torch.from_numpy(done),
                           torch.from_numpy(time_out & ~fell & ~diverged), info)
 
+    def state_dict(self) -> dict:
+        """What a resumed training run needs besides the networks: the command curriculum's progress."""
+        return {"commands": self.commands_sampler.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.commands_sampler.load_state_dict(state["commands"])
+
     def close(self) -> None:
         self.engine.close()
 
