@@ -1,4 +1,4 @@
-"""Shared set-up: headless rendering chosen before mujoco is imported; one torch thread."""
+"""Shared set-up for every test module: headless rendering chosen before mujoco is imported; one torch thread."""
 
 from quietpaw.demo.gl import prefer_headless
 

@@ -1,39 +1,34 @@
 """`quietpaw demo` and `quietpaw play`: valid demo outputs, a consistent noise meter, rendered frames, live keys."""
 
-from quietpaw.demo.gl import prefer_headless
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
-prefer_headless()  # before mujoco is imported, so the rendering tests can use EGL
+import matplotlib.image
+import numpy as np
+import pytest
+import torch
 
-import json  # noqa: E402
-import math  # noqa: E402
-import os  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
+from quietpaw.audio.synth import ContactLog, db_proxy
+from quietpaw.cli import main
+from quietpaw.config import ConfigError
+from quietpaw.demo import SHIPPED_POLICY
+from quietpaw.demo import play as P
+from quietpaw.demo.clip import ClipConfig, record_clips, trailing_levels_db, trailing_mean
+from quietpaw.demo.gl import unavailable_reason
+from quietpaw.demo.policies import checkpoint_path, load_conditioned, load_play_policy
+from quietpaw.demo.render import RenderConfig
+from quietpaw.demo.results import TABLE_COLUMNS
+from quietpaw.demo.runner import DemoConfig, run_demo
+from quietpaw.demo.verify import verify_demo_output, video_frames
+from quietpaw.demo.video_file import video_format, write_video
+from quietpaw.learn.config import NetworkConfig, make_train_config
+from quietpaw.learn.runner import Runner
+from quietpaw.task import commands as C
 
-import matplotlib.image  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-
-from quietpaw.audio.synth import ContactLog, db_proxy  # noqa: E402
-from quietpaw.cli import main  # noqa: E402
-from quietpaw.config import ConfigError  # noqa: E402
-from quietpaw.demo import SHIPPED_POLICY  # noqa: E402
-from quietpaw.demo import play as P  # noqa: E402
-from quietpaw.demo.clip import ClipConfig, record_clips, trailing_levels_db, trailing_mean  # noqa: E402
-from quietpaw.demo.gl import unavailable_reason  # noqa: E402
-from quietpaw.demo.policies import checkpoint_path, load_conditioned, load_play_policy  # noqa: E402
-from quietpaw.demo.render import RenderConfig  # noqa: E402
-from quietpaw.demo.results import TABLE_COLUMNS  # noqa: E402
-from quietpaw.demo.runner import DemoConfig, run_demo  # noqa: E402
-from quietpaw.demo.verify import verify_demo_output, video_frames  # noqa: E402
-from quietpaw.demo.video_file import video_format, write_video  # noqa: E402
-from quietpaw.learn.config import NetworkConfig, make_train_config  # noqa: E402
-from quietpaw.learn.runner import Runner  # noqa: E402
-from quietpaw.task import commands as C  # noqa: E402
-
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SMALL_FRAMES = RenderConfig(width=160, height=96)
 GL_REASON = unavailable_reason()

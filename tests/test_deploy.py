@@ -25,7 +25,6 @@ msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
 from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
 
-torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 DOMAIN = 10 + (os.getpid() % 50) * 4  # this test run's DDS domains: DOMAIN .. DOMAIN + 3 (of 0..232)
 TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))

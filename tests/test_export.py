@@ -20,7 +20,6 @@ from quietpaw.learn.runner import Runner
 from quietpaw.sim import go2
 from quietpaw.task.env import Go2Env
 
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 
 

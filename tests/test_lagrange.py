@@ -7,8 +7,6 @@ from quietpaw.config import ConfigError
 from quietpaw.learn.config import LagrangeConfig
 from quietpaw.learn.lagrange import PIDLagrangian
 
-torch.set_num_threads(1)
-
 
 def run(pid: PIDLagrangian, cost: list[float], iterations: int) -> list[torch.Tensor]:
     return [pid.update(torch.tensor(cost)).clone() for _ in range(iterations)]

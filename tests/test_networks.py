@@ -8,7 +8,6 @@ from quietpaw.learn.conditioning import CONDITIONINGS
 from quietpaw.learn.config import NetworkConfig
 from quietpaw.learn.networks import Actor, ObservationNormalizer, SuccessorFeatureCritic
 
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 
 

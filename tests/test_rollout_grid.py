@@ -8,7 +8,6 @@ import shutil
 
 import numpy as np
 import pytest
-import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
@@ -29,7 +28,6 @@ from quietpaw.learn.runner import Runner
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SPEEDS = (0.5, 1.5)
 DURATION, SETTLE = 1.0, 0.4  # s: 50 policy steps, tracking averaged over the last 30

@@ -14,7 +14,6 @@ from quietpaw.learn.curriculum import gait_reward_scale
 from quietpaw.learn.policy import load_policy
 from quietpaw.learn.runner import COLUMNS, Runner
 
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
 CLI_SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]

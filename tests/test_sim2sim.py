@@ -16,7 +16,6 @@ from quietpaw.learn.policy import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.sim import go2
 
-torch.set_num_threads(1)
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 GO2_WEIGHT = 15.21 * 9.81  # N
 
