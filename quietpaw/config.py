@@ -13,7 +13,7 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
+import secrets
 import typing
 from pathlib import Path
 from collections.abc import Iterable, Sequence
@@ -97,11 +97,22 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
     return value
 
 
+TEMP_SUFFIX = ".tmp"  # atomic_write_bytes writes `.<name>.<random>.tmp` next to the target first
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write `data` to `path` via a temporary file in the same folder, then rename."""
+    """Write `data` to `path` via a temporary file in the same folder, then rename: a reader (or a crash)
+    sees the old file or the new one, never a part. The file gets the user's umask (0o666 & ~umask),
+    as `open` would give it (tempfile.mkstemp would make it 0600)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}{TEMP_SUFFIX}"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            break
+        except FileExistsError:
+            continue
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -112,6 +123,45 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _nearest_existing(path: Path) -> Path:
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_writable_parent(path: Path, what: str) -> None:
+    parent = _nearest_existing(path.parent)
+    if not parent.is_dir():
+        raise ConfigError(f"{what} {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what} {path}: cannot write in {parent} (permission denied or read-only file system)")
+
+
+def check_output_file(path: str | os.PathLike, what: str = "output file") -> Path:
+    """`path` as a Path if a file can be written there (its folder may not exist yet); ConfigError naming
+    it otherwise (a directory, a folder that is a file, no write permission). Called before the work
+    that produces the file, so a bad path never costs a run."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what} {path} is a directory; expected a file name")
+    _check_writable_parent(path, what)
+    return path
+
+
+def check_output_dir(path: str | os.PathLike, what: str = "output directory") -> Path:
+    """`path` as a Path if it is, or can be made, a writable directory; ConfigError naming it otherwise
+    (an existing file, no write permission). Called before the work that fills it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path} is an existing file; expected a directory")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ConfigError(f"{what} {path}: cannot write in it (permission denied or read-only file system)")
+    else:
+        _check_writable_parent(path, what)
+    return path
 
 
 def save_json(path: str | os.PathLike, obj: Any) -> None:

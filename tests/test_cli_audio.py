@@ -105,11 +105,10 @@ def test_bad_input_exits_2_with_a_clear_error(tmp_path, capsys, make, extra, mes
 
 def test_simulated_rollout_writes_a_wav_that_measures_the_same(tmp_path, capsys):
     steps = 200
-    speed, force = np.zeros((steps, 4)), np.zeros((steps, 4))
-    speed[::50, :] = 0.8
-    force[:, :] = np.where(np.arange(steps)[:, None] % 50 < 25, 120.0, 0.0)
+    speed, zero = np.zeros((steps, 4)), np.zeros((steps, 4))
+    speed[::50, :] = 0.8  # normal touchdown speeds
     foot_pos = np.tile([[0.19, 0.13, 0.0], [0.19, -0.13, 0.0], [-0.19, 0.13, 0.0], [-0.19, -0.13, 0.0]], (steps, 1, 1))
-    ContactLog(0.005, speed, force, foot_pos, np.tile([0, 0, 0.27], (steps, 1))).save(tmp_path / "roll.npz")
+    ContactLog(0.005, speed, zero, zero, foot_pos, np.tile([0, 0, 0.27], (steps, 1))).save(tmp_path / "roll.npz")
     wav = tmp_path / "roll.wav"
     hard, _ = run_json(capsys, tmp_path / "roll.npz", "--simulate", wav, "--plot", tmp_path / "roll.png")
     carpet, _ = run_json(capsys, tmp_path / "roll.npz", "--surface", "carpet")

@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 import torch
 
-from quietpaw.audio.synth import ContactLog, db_proxy
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.demo import SHIPPED_POLICY
 from quietpaw.demo import play as P
-from quietpaw.demo.clip import ClipConfig, record_clips, trailing_levels_db, trailing_mean
+from quietpaw.demo.clip import ClipConfig, record_clips, trailing_mean
 from quietpaw.demo.gl import unavailable_reason
 from quietpaw.demo.policies import checkpoint_path, load_conditioned, load_play_policy
 from quietpaw.demo.render import RenderConfig
@@ -76,7 +75,7 @@ def test_run_demo_writes_valid_outputs(cncp, tmp_path):
         # A policy trained for one iteration stands still: its tracking error is about the command,
         # which also checks that each cell's numbers landed in that cell.
         assert c["tracking_error"] == pytest.approx(vx, abs=0.3)
-        assert c["db_proxy"] is None or 40.0 < c["db_proxy"] < 120.0
+        assert 30.0 <= c["db_a"] < 120.0 and c["cadence"] >= 0
 
     lines = (tmp_path / "table.md").read_text().splitlines()
     assert [h.strip() for h in lines[0].strip("|").split("|")] == list(TABLE_COLUMNS)
@@ -161,34 +160,17 @@ def test_clips_hold_frames_and_a_consistent_meter(clips):
         assert clip.num_frames == 10 and clip.fps == pytest.approx(25.0)
         assert np.allclose(clip.time_s, np.arange(1, 11) * 0.04)
         assert clip.qpos.shape == (10, recording.model.nq) and np.isfinite(clip.qpos).all()
-        assert ((clip.cost >= 0) & (clip.cost < 1)).all() and clip.cost[-1] > 0  # in the air for the first steps
+        # it lands on its feet after the first steps in the air: the meter moves, and stays in [0, 1]
+        assert ((clip.cost >= 0) & (clip.cost <= 1)).all() and clip.cost.max() > 0
         finite = np.isfinite(clip.level_db)
-        assert finite.any() and ((clip.level_db[finite] > 30) & (clip.level_db[finite] < 130)).all()
+        # the mic reads the 30 dB background where nothing lands, louder around the landing
+        assert finite.all() and ((clip.level_db >= 30) & (clip.level_db < 130)).all() and clip.level_db.max() > 50
 
 
-def test_trailing_mean_and_levels():
+def test_trailing_mean():
     values = np.arange(10.0)
     ends = np.array([1, 3, 10])
     assert np.allclose(trailing_mean(values, ends, 4), [0.0, 1.0, 7.5])
-    rng = np.random.default_rng(0)
-    t = 400
-    log = ContactLog(dt=0.005, impact_speed=np.where(rng.uniform(size=(t, 4)) < 0.02, 0.4, 0.0),
-                     contact_force=rng.uniform(0, 100, (t, 4)), foot_pos=np.zeros((t, 4, 3)),
-                     base_pos=np.tile([0.0, 0.0, 0.3], (t, 1)))
-    # a window covering the whole rollout is the whole-rollout dB proxy
-    whole = trailing_levels_db(log, "hard", np.array([t * 0.005]), window_s=t * 0.005)
-    assert whole[0] == pytest.approx(db_proxy(log, "hard"), abs=1e-6)
-    # twice the force changes: +6 dB in every window
-    louder = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=2 * log.contact_force,
-                        foot_pos=log.foot_pos, base_pos=log.base_pos)
-    quiet = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=log.contact_force,
-                       foot_pos=log.foot_pos, base_pos=log.base_pos)
-    ends_s = np.array([0.5, 1.0, 2.0])
-    gap = trailing_levels_db(louder, "hard", ends_s, 0.25) - trailing_levels_db(quiet, "hard", ends_s, 0.25)
-    assert np.allclose(gap, 20 * math.log10(2), atol=1e-6)
-    silent = ContactLog(dt=0.005, impact_speed=np.zeros((t, 4)), contact_force=np.full((t, 4), 50.0),
-                        foot_pos=log.foot_pos, base_pos=log.base_pos)
-    assert np.isnan(trailing_levels_db(silent, "hard", ends_s, 0.25)).all()
 
 
 # ---------------------------------------------------------------- frames and video files
@@ -289,13 +271,13 @@ def test_quieter_verdict_compares_what_the_table_shows():
     from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 
     def cell(eps, vx, cost):
-        return DemoCell(eps, vx, 2, cost, 0.001, math.nan, 0.2, 0.01, 0)
+        return DemoCell(eps, vx, 2, cost, 0.001, math.nan, math.nan, math.nan, math.nan, 0.2, 0.01, 0)
 
     cells = [cell(1.0, 1.0, 0.0900), cell(0.0, 1.0, 0.0612), cell(0.5, 1.0, 0.2),  # middle epsilon ignored
              cell(0.0, 1.5, 0.05351), cell(1.0, 1.5, 0.05349)]  # equal at the table's 4 decimals
     assert quieter_at_low_epsilon(cells) == {1.0: True, 1.5: False}
     rows = demo_table(cells).splitlines()[2:]
-    assert rows[0].startswith("| 0 | 1 | 0.0612 ± 0.0010 | — | 0.200 | 0/2 |")
+    assert rows[0].startswith("| 0 | 1 | 0.0612 ± 0.0010 | — | — | — | — | 0.200 | 0/2 |")
     assert [r.split("|")[1].strip() for r in rows] == ["0", "0.5", "1", "0", "1"]  # by vx, then epsilon
 
 

@@ -1,6 +1,7 @@
 """The Go2 bridge: message layout and CRC, safety parts, the controller's modes, bad input refused before any
 command, and the real DDS protocol path against a simulated Go2 process on loopback."""
 
+import dataclasses
 import json
 import os
 import shutil
@@ -16,7 +17,7 @@ import pytest
 import torch
 from torch import nn
 
-from quietpaw.deploy.contract import ContractError, PolicyOutputError, load_exported
+from quietpaw.deploy.contract import ContractError, PolicyOutputError, go2_joint_limits, load_exported
 from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
 from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
@@ -26,7 +27,10 @@ from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotS
 from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-DOMAIN = 10 + (os.getpid() % 50) * 4  # this test run's DDS domains: DOMAIN .. DOMAIN + 3 (of 0..232)
+DOMAIN = 10 + (os.getpid() % 44) * 5  # this test run's DDS domains: DOMAIN .. DOMAIN + 4 (of 0..232)
+# The Go2's motor slot of each joint in action order (FL, FR, RL, RR): the robot numbers its motors
+# FR 0-2, FL 3-5, RR 6-8, RL 9-11 (SPEC Sec. 3). Written out here, not derived from go2_msgs.
+SLOT_OF_ACTION = [3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8]
 TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))
 
 
@@ -207,30 +211,164 @@ def _nan_weights(d):
     onnx.save(model, str(d / "policy.onnx"))
 
 
+def _reverse_joints(meta):
+    meta["joint_names"].reverse()
+
+
+BAD_INPUT = [  # (case, exported-directory edit or None, BridgeConfig options, error, message)
+    ("onnx shape", _wrong_shape, {}, ContractError,
+     r"obs is tensor\(float\) \['batch', 50\]; expected float32 \[batch, 57\]"),
+    ("format", _edit_json(lambda m: m.update(format="quietpaw-policy/2")), {}, ContractError,
+     "format 'quietpaw-policy/2' is not supported"),
+    ("unknown joint", _edit_json(lambda m: m["joint_names"].__setitem__(5, "FR_knee_joint")), {}, ContractError,
+     r"joint_names lacks \['FR_calf_joint'\] and has unknown \['FR_knee_joint'\]"),
+    ("joints reversed", _edit_json(_reverse_joints), {}, ContractError, "joint_names .* are out of order"),
+    ("NaN kp", _edit_json(lambda m: m["kp"].__setitem__(4, float("nan"))), {}, ContractError,
+     r"kp\[4\] = nan: expected a finite number"),
+    ("NaN action_scale", _edit_json(lambda m: m["action_scale"].__setitem__(0, float("nan"))), {}, ContractError,
+     r"action_scale\[0\] = nan"),
+    ("kp 1e6", _edit_json(lambda m: m.update(kp=[1e6] * 12)), {}, ContractError,
+     r"kp of FL_hip_joint = 1e\+06 N m/rad: expected a gain in \(0, 100\]"),
+    ("kd 50", _edit_json(lambda m: m.update(kd=[50.0] * 12)), {}, ContractError, r"kd of FL_hip_joint = 50 .*\[0, 5\]"),
+    ("control_dt 1e-9", _edit_json(lambda m: m.update(control_dt=1e-9)), {}, ContractError,
+     r"control_dt = 1e-09 s: expected a period in \[0.005, 0.05\] s"),
+    ("torque limit", _edit_json(lambda m: m["torque_limits"].__setitem__(2, 100.0)), {}, ContractError,
+     "torque_limits of FL_calf_joint 100 N m exceeds the Go2's motor limit 45.43 N m"),
+    ("joint limits", _edit_json(lambda m: m["joint_limits"].__setitem__(11, [-3.0, 0.5])), {}, ContractError,
+     r"joint_limits of RR_calf_joint \[-3, 0.5\] rad are wider than the Go2's \[-2.7227, -0.83776\]"),
+    ("default pose", _edit_json(lambda m: m["default_joint_pos"].__setitem__(2, 0.1)), {}, ContractError,
+     r"default_joint_pos of FL_calf_joint 0.1 rad lies outside its joint_limits"),
+    ("NaN weights", _nan_weights, {}, PolicyOutputError, "non-finite actions"),
+    ("epsilon", None, {"epsilon": 1.2}, ContractError, r"epsilon = 1.2: expected a number in .*\[0.0, 1.0\]"),
+    ("vx", None, {"vx": 3.0}, ValueError, r"vx = 3.0: expected a number within \+-1.5"),
+    ("max_vx -1", None, {"max_vx": -1.0}, ValueError, r"max_vx = -1.0: expected a limit in \(0, 2.25\]"),
+    ("vx 50 max_vx 100", None, {"vx": 50.0, "max_vx": 100.0}, ValueError, "max_vx = 100.0"),
+    ("stand_down -5", None, {"stand_down_s": -5.0}, ValueError, "stand_down_s = -5.0: expected a time >= 0 s"),
+    ("interface", None, {"interface": "nosuch0"}, ValueError, "network interface 'nosuch0' does not exist"),
+]
+
+
 def test_bad_input_is_refused_before_any_command(standing_policy, tmp_path):
+    """Every bad input of BAD_INPUT, run against a live simulated Go2 on the same DDS domain, is refused
+    before anything reaches the robot: the robot saw no rt/lowcmd writer, no service request (CheckMode,
+    StandDown) and no command. Catches a check moved after DDS opens (the pre-fix `--stand-down -5`,
+    refused only after StandDown was sent; a policy check after the first state) and a check dropped
+    (the run then reaches the robot: each runs with duration_s 1)."""
+    import gc
+
     from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
 
-    domain, dp = msgs.open_participant(DOMAIN + 3, "lo")
-    reader = DataReader(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_))
-    cases = [
-        (_break(standing_policy, tmp_path, "shape", _wrong_shape), {}, ContractError,
-         r"obs is tensor\(float\) \['batch', 50\]; expected float32 \[batch, 57\]"),
-        (_break(standing_policy, tmp_path, "version", _edit_json(lambda m: m.update(format="quietpaw-policy/2"))),
-         {}, ContractError, "format 'quietpaw-policy/2' is not supported"),
-        (_break(standing_policy, tmp_path, "joint", _edit_json(
-            lambda m: m["joint_names"].__setitem__(5, "FR_knee_joint"))), {}, ContractError,
-         r"joint_names lacks \['FR_calf_joint'\] and has unknown \['FR_knee_joint'\]"),
-        (standing_policy, {"epsilon": 1.2}, ContractError, r"epsilon = 1.2: expected a number in .*\[0.0, 1.0\]"),
-        (_break(standing_policy, tmp_path, "nan", _nan_weights), {}, PolicyOutputError, "non-finite actions"),
-        (standing_policy, {"vx": 3.0}, ValueError, r"vx = 3.0: expected a number within \+-1.5"),
-    ]
-    for directory, options, error, message in cases:
-        with pytest.raises(error, match=message):
-            run_deploy(directory, BridgeConfig(interface="lo", domain_id=DOMAIN + 3, **options), keyboard=False)
-    time.sleep(0.2)
-    assert reader.take(N=10) == []
-    del reader, dp, domain
+    domain_id = DOMAIN + 3
+    report = tmp_path / "robot.json"
+    robot = _robot(domain_id, report)
+    try:
+        domain, dp = msgs.open_participant(domain_id, "lo")
+        states = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_))
+        deadline = time.monotonic() + 20
+        while not [s for s in states.take(N=4) if isinstance(s, msgs.LowState_)]:  # the robot is up
+            assert time.monotonic() < deadline and robot.poll() is None, "the simulated robot did not start"
+            time.sleep(0.05)
+        del states, dp, domain  # one Domain per id and process: run_deploy must be able to open its own
+        gc.collect()
+        for case, edit, options, error, message in BAD_INPUT:
+            directory = standing_policy if edit is None else _break(standing_policy, tmp_path, case.replace(" ", "_"),
+                                                                     edit)
+            with pytest.raises(error, match=message):
+                cfg = BridgeConfig(**{"interface": "lo", "domain_id": domain_id, "duration_s": 1.0,
+                                      "state_timeout_s": 1.0, **options})
+                run_deploy(directory, cfg, keyboard=False)
+        time.sleep(0.3)
+    finally:
+        robot.send_signal(signal.SIGTERM)
+        robot_out, _ = robot.communicate(timeout=10)
+    r = json.loads(report.read_text())
+    seen = {k: r[k] for k in ("command_writers", "requests", "commands", "ignored_in_sport_mode", "stand_down_at")}
+    assert seen == {"command_writers": 0, "requests": 0, "commands": 0, "ignored_in_sport_mode": 0,
+                    "stand_down_at": None}, robot_out
+
+
+def test_controller_refuses_motor_values_the_go2_cannot_take(standing_policy):
+    """The bridge checks the contract again itself (a contract built in memory never passed load_exported):
+    dropping that check from Go2Controller fails this test."""
+    policy = load_exported(standing_policy)
+    good = policy.contract
+    for change, message in ((dict(kp=np.full(12, 1e6)), r"kp of FL_hip_joint = 1e\+06"),
+                            (dict(kd=np.full(12, np.nan)), r"kd = \[nan"),
+                            (dict(control_dt=1e-9), "control_dt = 1e-09 s"),
+                            (dict(joint_names=good.joint_names[::-1]), "out of order"),
+                            (dict(torque_limits=np.full(12, 60.0)), "exceeds the Go2's motor limit")):
+        policy.contract = dataclasses.replace(good, **change)
+        with pytest.raises(ContractError, match=message):
+            Go2Controller(policy, BridgeConfig())
+
+
+def test_go2_bounds_are_the_robot_models():
+    """GO2_JOINT_LIMITS are the full Menagerie model's joint ranges (the robot's URDF), and the training
+    model is no stricter except where the export narrows it."""
+    from quietpaw.sim import go2
+
+    full, mjx = go2.load_spec("full"), go2.load_spec("mjx")
+    robot = go2_joint_limits()
+    np.testing.assert_allclose(robot, [full.joint(n).range for n in go2.JOINT_NAMES])
+    wider = [n for i, n in enumerate(go2.JOINT_NAMES) if mjx.joint(n).range[0] < robot[i, 0]]
+    assert wider == ["RL_thigh_joint", "RR_thigh_joint"]  # what the export must narrow
+    motors = {a.name: a.ctrlrange[1] for a in full.actuators}  # torque motors of the full model
+    assert all(go2.TORQUE_LIMITS[n.split("_")[1]] == pytest.approx(motors[n.removesuffix("_joint")])
+               for n in go2.JOINT_NAMES)
+
+
+def test_link_maps_motors_by_name_and_sends_nothing_non_finite():
+    """Real DDS on loopback through DdsLink. Catches three mutations: ignoring the FR, FL, RR, RL motor
+    reorder when reading rt/lowstate, ignoring it when writing rt/lowcmd (the controller tests feed the
+    same pose to every leg and pass either way), and dropping the non-finite check of DdsLink.send."""
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    from quietpaw.deploy.go2_bridge import DdsLink
+    from quietpaw.deploy.safety import JointCommand
+    from quietpaw.sim import go2
+
+    link = DdsLink(DOMAIN + 4, "lo", go2.JOINT_NAMES)
+    dp = link.participant  # the robot's side, in the same participant (one Domain per id and process)
+    state_writer = DataWriter(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_))
+    cmd_reader = DataReader(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_))
+    try:
+        deadline = time.monotonic() + 10
+        while (state_writer.get_publication_matched_status().current_count == 0
+               or cmd_reader.get_subscription_matched_status().current_count == 0):
+            assert time.monotonic() < deadline, "no DDS match on loopback"
+            time.sleep(0.01)
+        state = msgs.LowState_(tick=5)
+        for slot in range(12):
+            state.motor_state[slot].q = 0.25 * slot - 1.0  # exact in float32
+        state_writer.write(state)
+        got = link.wait_state(5.0)
+        np.testing.assert_array_equal(got.q, [0.25 * slot - 1.0 for slot in SLOT_OF_ACTION])
+
+        q = 0.125 * np.arange(12)
+        link.send(JointCommand.pd(q, np.full(12, 25.0), np.full(12, 0.6)))
+        deadline, received = time.monotonic() + 5, []
+        while not received:
+            assert time.monotonic() < deadline, "the command did not arrive"
+            received = [c for c in cmd_reader.take(N=4) if isinstance(c, msgs.LowCmd_)]
+            time.sleep(0.01)
+        cmd = received[-1]
+        assert cmd.crc == msgs.low_cmd_crc(cmd)
+        np.testing.assert_array_equal([cmd.motor_cmd[slot].q for slot in SLOT_OF_ACTION], q)
+        assert all(cmd.motor_cmd[slot].kp == 25.0 for slot in range(12))
+        assert all(cmd.motor_cmd[slot].q == pytest.approx(msgs.POS_STOP) for slot in range(12, 20))
+
+        bad = q.copy()
+        bad[7] = np.nan
+        with pytest.raises(ContractError, match="non-finite command"):
+            link.send(JointCommand.pd(bad, np.full(12, 25.0), np.full(12, 0.6)))
+        time.sleep(0.3)
+        assert [c for c in cmd_reader.take(N=4) if isinstance(c, msgs.LowCmd_)] == [] and link.sent == 1
+    finally:
+        del state_writer, cmd_reader, dp
+        link.close()
 
 
 def _python(*args):
@@ -279,6 +417,12 @@ def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(stan
     height = lambda t: trace[np.argmin(np.abs(trace[:, 0] - t)), 1]  # noqa: E731
     assert height(t0) < 0.15  # lying after the stand-down
     assert height(t0 + 3.0) > 0.24  # standing after the ramp (1.5 s) and the hold
+    # In the hold, each motor slot is commanded its own joint's default: the hips' signs differ between
+    # left and right legs, so a lost FR, FL, RR, RL reorder commands every hip 0.2 rad off.
+    holding = trace[np.argmin(np.abs(trace[:, 0] - (t0 + 2.2))), 6:18]
+    from quietpaw.sim import go2
+
+    np.testing.assert_allclose(holding[SLOT_OF_ACTION], go2.DEFAULT_JOINT_POS, atol=1e-6)
     log = _log(tmp_path / "b.csv")
     modes = [row["mode"] for row in log]
     first = {m: modes.index(m) for m in ("ramp", "stand", "policy", "damping")}

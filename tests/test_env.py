@@ -54,7 +54,7 @@ def drop_cost(extra_height: float) -> tuple[float, float]:
     for _ in range(50):
         env.step(torch.zeros(1, 12))
         costs.append(env.last_substep_cost.max())
-        speeds.append(env.last_impact_speed.max())
+        speeds.append(env.last_events.normal_speed.max())
     return float(np.max(costs)), float(np.max(speeds))
 
 
@@ -67,8 +67,8 @@ def test_higher_drop_costs_strictly_more_and_impact_speed_matches_free_fall():
     assert low_speed < high_speed
 
 
-def test_cost_is_monotone_in_force_and_impact_speed_and_bounded():
-    cfg = cost_mod.CostConfig()
+def test_monotone_cost_rises_with_force_and_impact_speed_and_is_bounded():
+    cfg = cost_mod.CostConfig(form="monotone")
     f = np.linspace(0, 600, 121)
     on = np.ones((f.size, 4), dtype=bool)
     by_force = cost_mod.substep_cost(cfg, np.repeat(f[:, None], 4, 1), on, np.zeros((f.size, 4)))
@@ -86,18 +86,6 @@ def test_cost_is_monotone_in_force_and_impact_speed_and_bounded():
     lit = cost_mod.substep_cost(cost_mod.CostConfig(form="literal"), np.repeat(f[:, None], 4, 1), on,
                                 np.zeros((f.size, 4)))
     assert np.all(np.diff(lit) <= 0) and lit[0] > lit[-1]
-
-
-def test_impact_speed_only_on_touchdown_substeps():
-    contact = np.array([[[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]]], dtype=bool)
-    vel = np.zeros((1, 4, 4, 3))
-    vel[0, 0, 0] = [0, 0, -1.5]  # FL falling before it lands on substep 1
-    vel[0, 2, 3] = [0, 0.6, -0.8]  # RR before it lands on substep 3
-    v = cost_mod.impact_speed(contact, vel, np.zeros((1, 4), bool), np.zeros((1, 4, 3)))
-    expected = np.zeros((1, 4, 4))
-    expected[0, 1, 0] = 1.5
-    expected[0, 3, 3] = 1.0
-    np.testing.assert_allclose(v, expected)
 
 
 def test_same_seed_same_trajectory_other_seed_differs():

@@ -75,8 +75,8 @@ def reference_episode(run_dir, epsilon, vx, episode):
         obs = step.obs
         if t >= round(SETTLE / env.dt):
             tracking.append(float(step.info["tracking_error"][0]))
-        v = env.last_impact_speed[0]
-        impacts += list(v[v > 0])
+        ev = env.last_events[0]
+        impacts += list(ev.normal_speed[ev.touchdown])  # normal touchdown speeds
         sub = env.last_substeps
         forces += list(sub.contact_force[0][sub.contact[0]])
         if step.done[0]:
@@ -97,9 +97,11 @@ def test_eval_csv_has_the_report_schema_and_one_row_per_cell(runs, evaluated):
         assert r["run"] in (runs["cncp"].name, runs["saferl"].name) and r["terrain"] == "flat"
         assert r["seed"] == "0" and r["cost_weight"] == "" and r["episodes"] == "2"
         cost, eps = float(r["cost"]), float(r["epsilon"])
-        assert 0 < cost < 1 and float(r["violation"]) == pytest.approx(max(0.0, cost - eps), abs=1e-12)
+        # the mean over episodes of max(0, c - eps) is at least max(0, mean c - eps) (Jensen)
+        assert 0 < cost < 1 and float(r["violation"]) >= max(0.0, cost - eps) - 1e-9
         assert float(r["fall_rate"]) == 0.0 and float(r["cost_std"]) > 0  # two different starts
-        assert 40 < float(r["db_proxy"]) < 120 and float(r["impact_force_top10"]) > 0
+        assert 30 < float(r["db_a"]) < 120 and float(r["impact_force_top10"]) > 0
+        assert float(r["cadence"]) > 0 and 0 < float(r["touchdown_speed"]) < 3 and float(r["cost_db"]) < 0
     assert any(float(r["violation"]) > 0 for r in rows) and any(float(r["violation"]) == 0 for r in rows)
 
 
@@ -117,6 +119,8 @@ def test_a_cell_matches_direct_single_env_rollouts(runs, evaluated, method, epsi
     assert float(row["tracking_error"]) == pytest.approx(np.mean([e[1] for e in episodes]), abs=1e-6)
     impacts = np.concatenate([e[2] for e in episodes])
     assert float(row["impact_speed_sq"]) == pytest.approx(np.mean(impacts ** 2), rel=1e-6)
+    assert float(row["touchdown_speed"]) == pytest.approx(np.mean(impacts), rel=1e-6)
+    assert float(row["cadence"]) == pytest.approx(impacts.size / (2 * DURATION), rel=1e-6)
     forces = np.sort(np.concatenate([e[3] for e in episodes]))
     top = forces[-math.ceil(0.1 * forces.size):]
     assert float(row["impact_force_top10"]) == pytest.approx(top.mean(), rel=1e-6)
@@ -135,7 +139,7 @@ def test_only_the_first_episode_of_each_environment_counts(tmp_path):
     impacts = np.concatenate([e[2] for e in episodes])
     assert row["impact_speed_sq"] == pytest.approx(np.mean(impacts ** 2), rel=1e-6)
     assert math.isnan(row["tracking_error"])  # both fell before the settling time
-    assert math.isfinite(row["db_proxy"])
+    assert math.isfinite(row["db_a"])
 
 
 def test_epsilon_reaches_the_conditioned_policy(evaluated):
@@ -156,7 +160,7 @@ def test_cli_writes_refuses_to_overwrite_and_forces(runs, tmp_path, capsys):
     assert main(args) == 0
     with open(out / "eval.csv", newline="") as f:
         (row,) = list(csv.DictReader(f))
-    assert row["epsilon"] == "0.5" and row["vx"] == "1.0" and row["db_proxy"] == ""  # --no-audio
+    assert row["epsilon"] == "0.5" and row["vx"] == "1.0" and row["db_a"] == ""  # --no-audio
     assert (out / "summary.json").is_file()
     assert main(args) == 2
     err = capsys.readouterr().err

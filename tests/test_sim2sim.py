@@ -1,6 +1,7 @@
 """Sim-to-sim: the exported ONNX on the full Go2 model with PD torques in the loop, schedules, CSV, CLI."""
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -66,7 +67,10 @@ def test_full_model_stands_on_pd_torques_and_logs_forces_cost_and_schedule(stand
     assert 0.25 < height < 0.29  # documented: 0.27 m on scene.xml
     support = np.mean([sum(float(r[f"force_{f}"]) for f in go2.FEET) for r in late])
     assert abs(support - GO2_WEIGHT) < 0.2 * GO2_WEIGHT
-    assert 0.02 < result.summary["cost"] < 0.15  # standing costs ~0.055
+    # standing still is silent (SPEC Sec. 2, 5): no touchdowns after it settled, the mic reads the background
+    s = result.summary
+    assert s["cost"] == 0.0 and s["cadence"] == 0.0 and s["db_a"] == pytest.approx(30.0, abs=0.5)
+    assert s["peak_force"] > 0.5 * GO2_WEIGHT  # the drop onto its feet at the start
     assert result.summary["tracking_error"] == pytest.approx(1.0, abs=0.1)  # commanded 1 m/s, stands
     eps = {round(float(r["t"]), 2): float(r["epsilon"]) for r in rows}
     assert eps[2.0] == 1.0 and eps[2.02] == 0.0 and eps[3.0] == 0.0
@@ -76,7 +80,7 @@ def test_transfer_table_covers_both_models_and_three_epsilons(standing_policy):
     rows = transfer_table(load_exported(standing_policy), duration_s=1.0, settle_s=0.5)
     assert [(r["model"].split(",")[0], r["epsilon"]) for r in rows] == [
         (f"{scene}.xml", e) for scene in ("scene_mjx", "scene") for e in (0.0, 0.5, 1.0)]
-    assert all(0 < r["cost"] < 1 and not r["fell"] for r in rows)
+    assert all(0 <= r["cost"] < 1 and math.isfinite(r["db_a"]) and not r["fell"] for r in rows)
 
 
 def test_bad_inputs_are_refused_before_simulating(standing_policy):

@@ -12,7 +12,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Roll every RUN out on the (epsilon, vx) grid with deterministic actions and no domain "
                     "randomization, and write DIR/eval.csv (one row per run, epsilon and vx) and DIR/summary.json. "
                     "Unconditioned runs are evaluated at their own epsilon (saferl) or at none (morl, ppo).")
-    p.add_argument("runs", nargs="+", metavar="RUN", help="training run directory (holds last.pt / best.pt)")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="training run directory (holds last.pt / best.pt) or a shipped policy directory (policy.pt)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--terrain", choices=("flat", "rough"),
                    help="evaluation ground (default: each run's training terrain)")
@@ -26,7 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="tracking error is averaged after this time into the episode, s (default: 2)")
     p.add_argument("--checkpoint", choices=("best", "last"), default="last",
                    help="which checkpoint of each run (default: last)")
-    p.add_argument("--no-audio", action="store_true", help="skip the simulated-microphone dB proxy")
+    p.add_argument("--no-audio", action="store_true", help="skip the simulated microphone's dB(A)")
+    p.add_argument("--surface", default="hard", metavar="NAME",
+                   help="floor of the simulated microphone: hard, wood, rubber or carpet (default: hard)")
+    p.add_argument("--cost-form", choices=("acoustic", "monotone", "literal"), metavar="FORM",
+                   help="measure the noise cost in this form (acoustic, monotone, literal; default: each run's own)")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed of the initial states (default: 0)")
     p.add_argument("--torch-threads", type=int, default=2, metavar="N", help="torch threads (default: 2)")
     p.add_argument("--physics-threads", type=int, default=2, metavar="N", help="simulation threads (default: 2)")
@@ -47,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
         epsilons=None if args.epsilons is None else tuple(args.epsilons),
         speeds=DEFAULT_SPEEDS if args.speeds is None else tuple(args.speeds),
         terrain=args.terrain, episodes=args.episodes, duration_s=args.duration, settle_s=args.settle,
-        checkpoint=args.checkpoint, audio=not args.no_audio, seed=args.seed, physics_threads=args.physics_threads)
+        checkpoint=args.checkpoint, audio=not args.no_audio, surface=args.surface, cost_form=args.cost_form,
+        seed=args.seed, physics_threads=args.physics_threads)
     result = evaluate_runs(args.runs, args.out, grid, force=args.force, progress=not args.no_progress,
                            on_warning=lambda text: print(f"quietpaw eval: warning: {text}", file=sys.stderr))
     print(f"wrote {result.csv_path} ({len(result.rows)} rows) and {result.summary_path}")

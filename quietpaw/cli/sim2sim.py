@@ -60,5 +60,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         s = result.summary
         print(f"{args.csv}: {s['duration_s']:.2f} s{' (fell)' if result.fell else ''}, tracking error "
-              f"{s['tracking_error']:.3f} m/s, mean vx {s['vx']:.3f} m/s, noise cost {s['cost']:.4f}")
+              f"{s['tracking_error']:.3f} m/s, mean vx {s['vx']:.3f} m/s, normalized cost {s['cost']:.3f} "
+              f"({s['cost_db']:.1f} dB re E_ref), mic {s['db_a']:.1f} dB(A), touchdowns {s['touchdown_speed']:.2f} m/s "
+              f"at {s['cadence']:.1f} steps/s")
     return 0

@@ -26,8 +26,13 @@ def register(subparsers) -> None:
     p.add_argument("--preset", choices=("cpu", "paper"), help="sizes (default: cpu)")
     p.add_argument("--torch-threads", type=int, help="torch threads (default: 2)")
     p.add_argument("--physics-threads", type=int, help="simulation threads (default: 2)")
+    p.add_argument("--checkpoint-every", type=int, metavar="N",
+                   help="write last.pt (and best.pt) every N iterations (default: the preset's, 50 on cpu; may "
+                        "change with --resume)")
     p.add_argument("--run-dir", help="output directory (default: see above)")
-    p.add_argument("--resume", action="store_true", help="continue the run in the run directory from last.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in the run directory from last.pt (a run stopped before its first "
+                        "checkpoint starts over)")
     p.add_argument("--force", action="store_true", help="delete an existing run in the run directory first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -43,8 +48,10 @@ def default_run_dir(method: str, terrain: str, seed: int, epsilon: float | None,
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
     from quietpaw.learn.config import make_train_config
-    from quietpaw.learn.runner import Runner
+    from quietpaw.learn.runner import Runner, check_memory
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
@@ -52,16 +59,22 @@ def run(args: argparse.Namespace) -> int:
     run_dir = args.run_dir or default_run_dir(args.method, terrain, seed, args.epsilon, args.cost_weight)
     if args.resume:
         runner = Runner.resume(run_dir, iterations=args.iterations, torch_threads=args.torch_threads,
-                               physics_threads=args.physics_threads)
+                               physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every)
         given = {k: getattr(args, k) for k in DEFINING if getattr(args, k) is not None}
         differ = [f"{k} {v!r} (saved {getattr(runner.cfg, k)!r})" for k, v in given.items()
                   if v != getattr(runner.cfg, k)]
         if differ:
+            runner.close()
             raise ValueError(f"--resume: options differ from the saved run in {run_dir}: {', '.join(differ)}")
+        if runner.restarted:
+            print(f"{run_dir}: no checkpoint yet (stopped before its first one); starting the run over from its "
+                  f"config.json", file=sys.stderr)
     else:
         cfg = make_train_config(args.method, terrain, seed, preset, epsilon=args.epsilon,
                                 cost_weight=args.cost_weight, iterations=args.iterations, num_envs=args.num_envs,
-                                torch_threads=args.torch_threads, physics_threads=args.physics_threads)
+                                torch_threads=args.torch_threads, physics_threads=args.physics_threads,
+                                checkpoint_interval=args.checkpoint_every)
+        check_memory(cfg)
         runner = Runner.create(cfg, run_dir, force=args.force)
     metrics = runner.learn(progress=not args.no_progress)
     if metrics:

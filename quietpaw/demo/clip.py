@@ -4,9 +4,8 @@
 forward-speed command, with deterministic actions and the evaluation environment (no domain
 randomization, no observation noise). Every `frame_every` policy steps it keeps what a video
 frame needs: the simulation state (qpos, for rendering afterwards), the measured forward speed,
-and a live noise meter: the normalized cost (mean of the per-substep cost of Eq. (1)) and the
-dB SPL proxy of the simulated microphone (`quietpaw.audio.synth`), both over the last
-`window_s`. The rollout continues after a fall (the environment resets itself); the time of
+and a live noise meter: the normalized cost c_hat of the steps in the last `window_s` (SPEC
+Sec. 2) and the simulated microphone's L_Aeq over the same window (`quietpaw.audio.synth`). The rollout continues after a fall (the environment resets itself); the time of
 the first fall is kept so the frames can say so.
 """
 
@@ -20,8 +19,7 @@ import mujoco
 import numpy as np
 import torch
 
-from quietpaw.audio.spl import level_db, pressure
-from quietpaw.audio.synth import ContactLog, get_surface, simulate_recording
+from quietpaw.audio.synth import ContactLog, empty_log_arrays, get_surface, level_timeline, step_log_arrays
 from quietpaw.config import ConfigError
 from quietpaw.learn.policy import LoadedPolicy
 from quietpaw.task.config import EnvConfig
@@ -66,8 +64,8 @@ class Clip:
     time_s: np.ndarray  # (F,) simulated time at each frame
     qpos: np.ndarray  # (F, nq) simulation state to render
     speed: np.ndarray  # (F,) measured forward speed (body frame), mean over the window, m/s
-    cost: np.ndarray  # (F,) normalized cost over the window
-    level_db: np.ndarray  # (F,) dB SPL proxy over the window; NaN where the window is silent
+    cost: np.ndarray  # (F,) normalized cost c_hat of the window's steps
+    level_db: np.ndarray  # (F,) simulated microphone's L_Aeq over the window, dB(A) (background included)
     fell_at_s: float | None  # time of the first fall, None if it never fell
 
     @property
@@ -109,8 +107,7 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
         subs = env.engine.decimation
         cost = np.zeros((steps, n))
         speed = np.zeros((steps, n))
-        log = {"impact_speed": np.zeros((n, steps * subs, 4)), "contact_force": np.zeros((n, steps * subs, 4)),
-               "foot_pos": np.zeros((n, steps * subs, 4, 3)), "base_pos": np.zeros((n, steps * subs, 3))}
+        log = empty_log_arrays(n, steps * subs)
         qpos, fell_at = [], [None] * n
         for k in range(steps):
             result = env.step(policy.act(obs, eps))
@@ -118,10 +115,10 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
             sub, state, span = env.last_substeps, env.engine.state(), slice(k * subs, (k + 1) * subs)
             cost[k] = result.cost.numpy()
             speed[k] = quat_rotate_inverse(state.base_quat, state.base_lin_vel)[:, 0]
-            log["impact_speed"][:, span] = env.last_impact_speed
-            log["contact_force"][:, span] = sub.contact_force
-            log["foot_pos"][:, span] = sub.foot_pos
-            log["base_pos"][:, span] = state.base_pos[:, None]  # the trunk moves ~3 cm per step: held
+            # the trunk moves ~3 cm per step: its position is held over the substeps
+            base = np.broadcast_to(state.base_pos[:, None], (n, subs, 3))
+            for key, value in step_log_arrays(env.last_events, sub.foot_pos, base).items():
+                log[key][:, span] = value
             for i in np.flatnonzero(result.info["fell"].numpy()):
                 if fell_at[i] is None:
                     fell_at[i] = (k + 1) * env.dt
@@ -146,8 +143,8 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
         clips.append(Clip(
             epsilon=float(e), vx_command=float(vx), fps=1.0 / (dt * cfg.frame_every), window_s=cfg.window_s,
             time_s=frame_steps * dt, qpos=qpos_arr[:, i], speed=trailing_mean(speed[:, i], frame_steps, window),
-            cost=trailing_mean(cost[:, i], frame_steps, window),
-            level_db=trailing_levels_db(contact_log, cfg.surface, frame_steps * dt, cfg.window_s),
+            cost=env_cfg.cost.normalized(trailing_mean(cost[:, i], frame_steps, window)),
+            level_db=level_timeline(contact_log, cfg.surface, ends_s=frame_steps * dt, window_s=cfg.window_s),
             fell_at_s=fell_at[i]))
     return Recording(clips, model)
 
@@ -158,18 +155,3 @@ def trailing_mean(values: np.ndarray, ends: np.ndarray, window: int) -> np.ndarr
     starts = np.maximum(ends - window, 0)
     return (total[ends] - total[starts]) / (ends - starts)
 
-
-def trailing_levels_db(log: ContactLog, surface: str, ends_s: np.ndarray, window_s: float) -> np.ndarray:
-    """dB SPL proxy of the simulated microphone over [t - window_s, t] for each t in ends_s;
-    NaN for a silent window (and everywhere if the whole rollout is silent)."""
-    try:
-        audio, calibration = simulate_recording(log, surface)
-    except ValueError:  # no touchdown and no change of contact force at all: silence
-        return np.full(ends_s.shape, np.nan)
-    p2 = pressure(audio, calibration, "Z") ** 2
-    fs = audio.sample_rate_hz
-    total = np.concatenate([[0.0], np.cumsum(p2)])
-    ends = np.clip(np.round(ends_s * fs).astype(int), 1, p2.size)
-    starts = np.maximum(ends - max(1, int(round(window_s * fs))), 0)
-    mean_square = (total[ends] - total[starts]) / (ends - starts)
-    return np.array([level_db(ms) if ms > 0 else np.nan for ms in mean_square])

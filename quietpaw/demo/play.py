@@ -3,7 +3,7 @@
 `PlaySession` is the interactive loop without its window: one Go2 driven by a policy in the
 evaluation environment, keys (queued from the viewer's thread, applied before the next policy
 step) change epsilon and the velocity command live, and a readout gives the current noise
-cost: the mean per-step cost (Eq. (1)) over the last second and over the episode so far.
+cost: the normalized cost c_hat (SPEC Sec. 2) of the last second and of the episode so far.
 `run_viewer` shows a session in MuJoCo's passive viewer in real time.
 """
 
@@ -130,12 +130,14 @@ class PlaySession:
     @property
     def recent_cost(self) -> float:
         """Mean per-step normalized cost over the last COST_WINDOW_S (NaN before the first step)."""
-        return float(np.mean(self._recent)) if self._recent else math.nan
+        return float(self.env.cfg.cost.normalized(np.mean(self._recent))) if self._recent else math.nan
 
     @property
     def episode_cost(self) -> float:
         """Normalized cost of the episode so far (NaN before its first step)."""
-        return self._episode_cost / self._episode_steps if self._episode_steps else math.nan
+        if not self._episode_steps:
+            return math.nan
+        return float(self.env.cfg.cost.normalized(self._episode_cost / self._episode_steps))
 
     def measured_vx(self) -> float:
         state = self.env.engine.state()

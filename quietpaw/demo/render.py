@@ -32,7 +32,7 @@ class RenderConfig:
     azimuth_deg: camera azimuth relative to the robot's heading at the clip start (degrees;
         90 looks at its left side, so it walks from left to right).
     shadows: draw shadows (Mesa's software renderer is ~4x slower with them).
-    meter_db: the noise meter's empty and full levels (dB SPL proxy).
+    meter_db: the noise meter's empty and full levels (simulated microphone, dB(A)).
     """
 
     width: int = 640
@@ -41,7 +41,7 @@ class RenderConfig:
     elevation_deg: float = -15.0
     azimuth_deg: float = 90.0
     shadows: bool = False
-    meter_db: tuple[float, float] = (50.0, 100.0)
+    meter_db: tuple[float, float] = (30.0, 90.0)
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
@@ -151,6 +151,6 @@ def draw_overlay(image: np.ndarray, clip: Clip, f: int, meter_db: tuple[float, f
     fill_x = x0 + (x1 - x0) * min(max(fraction, 0.0), 1.0)
     if fill_x > x0 + 1:
         draw.rectangle((x0 + 1, y0 + 1, fill_x, y1 - 1), fill=(*meter_color(fraction), 255))
-    value = f"{level:.1f} dB" if math.isfinite(level) else "silent"
-    draw.text((x1 + pad, y0), f"{value}, cost {cost:.3f}", font=small, fill=(255, 255, 255, 255))
+    value = f"{level:.1f} dB(A)" if math.isfinite(level) else "silent"
+    draw.text((x1 + pad, y0), f"{value}, cost {cost:.2f}", font=small, fill=(255, 255, 255, 255))
     return np.asarray(Image.alpha_composite(canvas, layer).convert("RGB"))

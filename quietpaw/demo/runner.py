@@ -5,7 +5,8 @@ on flat ground with `quietpaw.evaluate.rollout_grid` (one batched environment ho
 cell's episodes, deterministic actions, no domain randomization or observation noise), and
 writes into the output folder:
 
-    table.md            normalized cost, dB proxy, tracking error and falls per cell
+    table.md            normalized cost, its dB level, mic dB(A), touchdown speed, cadence,
+                        tracking error and falls per cell
     summary.json        the same numbers, the settings and what was written
     pareto.png          per speed, cost against tracking error with the Pareto front
     epsilon_curves.png  cost and tracking error against epsilon, one curve per speed
@@ -38,6 +39,7 @@ from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
 from quietpaw.evaluate.report import METHODS
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
+from quietpaw.task.cost import acoustic_measure
 from quietpaw.learn.policy import LoadedPolicy
 from quietpaw.task.config import EnvConfig
 
@@ -54,7 +56,7 @@ class DemoConfig:
     epsilons: constraint levels in [0, 1].  speeds: forward-speed commands vx (m/s), flat ground.
     episodes: episodes per (epsilon, vx) cell.  duration_s: episode length (s).
     settle_s: tracking error is averaged after this time into the episode (s).
-    surface: floor of the simulated microphone for the dB proxy (`quietpaw.audio.synth.SURFACES`).
+    surface: floor of the simulated microphone (`quietpaw.audio.synth.SURFACES`).
     seed: evaluation seed of the initial states.  physics_threads: simulation threads.
     video: render the clips (needs an offscreen OpenGL backend).
     video_vx: forward-speed command of the clips (m/s); None: the fastest of `speeds`.
@@ -114,7 +116,9 @@ def run_demo(policy_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: De
     t0 = time.perf_counter()
     policy = load_conditioned(policy_path)
     out = Path(out_dir)
-    env = dataclasses.replace(policy.config.env.evaluation(), terrain="flat", episode_length_s=cfg.duration_s)
+    # noise is measured with the acoustic cost (SPEC Sec. 2), whatever cost the policy was trained on
+    env = dataclasses.replace(policy.config.env.evaluation(), terrain="flat", episode_length_s=cfg.duration_s,
+                              cost=acoustic_measure(policy.config.env.cost))
     plan = RunPlan(policy.path.parent.name, policy.path.parent, policy, tuple(cfg.epsilons), tuple(cfg.speeds), env)
     grid = GridConfig(epsilons=plan.epsilons, speeds=plan.speeds, terrain="flat", episodes=cfg.episodes,
                       duration_s=cfg.duration_s, settle_s=cfg.settle_s, audio=True, surface=cfg.surface,

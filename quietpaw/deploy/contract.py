@@ -2,9 +2,12 @@
 exported directory (`policy.onnx` + `policy.json`) and running it from measured robot state.
 
 Every client (sim-to-sim, the Go2 bridge) goes through `load_exported`, which refuses, before
-anything can move, a JSON of another format version, a missing or unknown joint name, observation
-sizes that do not add up, ONNX shapes that do not match the JSON, and a policy whose output is not
-finite on the nominal standing observation. `ExportedPolicy.step` then builds the observation in
+anything can move, a JSON of another format version, any non-finite number, joint names other than
+the Go2's in the Go2's order, observation sizes that do not add up, motor-driving values the Go2
+cannot take (`check_go2_bounds`: joint and torque limits wider than the robot's, a default pose
+outside them, gains and control period outside `KP_MAX`, `KD_MAX`, `CONTROL_DT_RANGE`), ONNX
+shapes that do not match the JSON, and a policy whose output is not finite on the nominal
+standing observation. `ExportedPolicy.step` then builds the observation in
 the contract's order (raw SI values; every scaling is inside the graph), runs the graph, checks
 its output and returns joint targets `default + action_scale * action`.
 """
@@ -21,11 +24,32 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.config import ConfigError
+from quietpaw.sim import go2
+from quietpaw.task.commands import CommandConfig
 
 FORMAT = "quietpaw-policy/1"
 SCHEMA_PATH = Path(__file__).with_name("schema") / "policy.schema.json"
 ONNX_FILE, JSON_FILE = "policy.onnx", "policy.json"
-GO2_JOINTS = tuple(f"{leg}_{part}_joint" for leg in ("FL", "FR", "RL", "RR") for part in ("hip", "thigh", "calf"))
+GO2_JOINTS = go2.JOINT_NAMES  # action order of every QuietPaw policy (FL, FR, RL, RR; hip, thigh, calf)
+
+# What the Go2 itself allows; policy.json may be stricter, never wider (SPEC Sec. 5, "joint and torque
+# limits"). Joint limits (rad): the robot's URDF as carried by the full Menagerie model (scene.xml);
+# the rear thighs reach -0.5236 forward, not the -1.5708 of scene_mjx (tests check both against the model).
+GO2_JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), "rear_thigh": (-0.5236, 4.5379),
+                    "calf": (-2.7227, -0.83776)}
+# Physical bounds on the gains and period a deploy may send (docs/deployment.md, "Bounds"). The paper's
+# hardware gains are Kp 25 / Kd 0.6; Unitree's own Go2 standing example (unitree_mujoco
+# example/python/stand_go2.py) uses Kp 50 / Kd 3.5. Kp 100 already saturates the 23.7 N m hip motor
+# at a 0.24 rad tracking error, so more only stiffens the loop; Kd 5 N m s/rad brakes a joint moving at
+# 5 rad/s with the hip's full torque.
+KP_MAX = 100.0  # N m / rad
+KD_MAX = 5.0  # N m s / rad
+# 200 Hz to 20 Hz: the robot publishes its state at 500 Hz (one fresh state per tick needs >= 2 ms,
+# a tick's inference and DDS round trip fit in 5 ms); below 20 Hz a 3 Hz trot gets fewer than four
+# decisions per stance.
+CONTROL_DT_RANGE = (0.005, 0.05)  # s
+# Velocity commands no policy was trained beyond: the training command ranges (CommandConfig defaults).
+COMMAND_LIMITS = {name: max(abs(v) for v in getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate")}
 # Sizes of the fixed-size observation terms; `command` has len(command_names), `epsilon` 1 or 10.
 TERM_SIZES = {"base_lin_vel": 3, "base_ang_vel": 3, "projected_gravity": 3, "joint_pos": 12, "joint_vel": 12,
               "last_action": 12, "gait_clock": 4}
@@ -133,6 +157,9 @@ def validate_metadata(data: dict, source: str = "policy.json") -> PolicyContract
         raise ContractError(f"{source}: expected a JSON object, got {type(data).__name__}")
     if data.get("format") != FORMAT:
         raise ContractError(f"{source}: format {data.get('format')!r} is not supported; expected {FORMAT!r}")
+    bad = next(_non_finite(data), None)
+    if bad is not None:
+        raise ContractError(f"{source}: {bad[0]} = {bad[1]}: expected a finite number")
     names = data.get("joint_names")
     if isinstance(names, list):
         missing = [n for n in GO2_JOINTS if n not in names]
@@ -170,12 +197,10 @@ def validate_metadata(data: dict, source: str = "policy.json") -> PolicyContract
         raise ContractError(f"{source}: epsilon_range {eps_range}: low exceeds high")
     limits = np.array(data["joint_limits"], dtype=np.float64)
     default = np.array(data["default_joint_pos"], dtype=np.float64)
-    inside = (limits[:, 0] <= default) & (default <= limits[:, 1])
-    if not ((limits[:, 0] < limits[:, 1]).all() and inside.all()):
-        raise ContractError(f"{source}: default_joint_pos {default.tolist()} must lie inside joint_limits "
-                            f"{limits.tolist()} (lower < upper)")
+    if not (limits[:, 0] < limits[:, 1]).all():
+        raise ContractError(f"{source}: joint_limits {limits.tolist()}: expected lower < upper for every joint")
     gait = data["gait"]
-    return PolicyContract(
+    contract = PolicyContract(
         method=data["method"], joint_names=tuple(names), default_joint_pos=default,
         action_scale=np.array(data["action_scale"], dtype=np.float64), action_clip=float(data["action_clip"]),
         kp=np.array(data["kp"], dtype=np.float64), kd=np.array(data["kd"], dtype=np.float64),
@@ -189,6 +214,68 @@ def validate_metadata(data: dict, source: str = "policy.json") -> PolicyContract
         epsilon_range=None if eps_range is None else (float(eps_range[0]), float(eps_range[1])),
         noise_cost=dict(data["noise_cost"]),
     )
+    check_go2_bounds(contract, source)
+    return contract
+
+
+def _non_finite(value, path: str = ""):
+    """(path, value) of every NaN or infinite number in parsed JSON `value` (json reads NaN and Infinity)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield path, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _non_finite(item, f"{path}/{key}" if path else str(key))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            yield from _non_finite(item, f"{path}[{i}]")
+
+
+def go2_joint_limits() -> np.ndarray:
+    """(12, 2) the Go2's joint limits (rad) in action order, from GO2_JOINT_LIMITS."""
+    def part(name: str) -> str:
+        leg, joint = name.split("_")[:2]
+        return f"{'front' if leg[0] == 'F' else 'rear'}_thigh" if joint == "thigh" else joint
+    return np.array([GO2_JOINT_LIMITS[part(n)] for n in GO2_JOINTS])
+
+
+def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
+    """ContractError unless every motor-driving value of `c` is one the Go2 can take: joint and torque
+    limits within the robot's, the default pose inside them, every number finite, 0 < kp <= KP_MAX,
+    0 <= kd <= KD_MAX, control_dt in CONTROL_DT_RANGE. Called on every load and again by the Go2 bridge
+    before DDS opens (SPEC Sec. 5, "safety first")."""
+    if tuple(c.joint_names) != GO2_JOINTS:  # every array of the file and the graph's outputs are in this order
+        raise ContractError(f"{source}: joint_names {list(c.joint_names)} are out of order; expected the Go2's "
+                            f"action order {list(GO2_JOINTS)}")
+    arrays = {"default_joint_pos": c.default_joint_pos, "action_scale": c.action_scale, "kp": c.kp, "kd": c.kd,
+              "torque_limits": c.torque_limits, "joint_limits": c.joint_limits, "control_dt": c.control_dt,
+              "action_clip": c.action_clip}
+    for field_name, value in arrays.items():
+        value = np.asarray(value, dtype=np.float64)
+        if not np.isfinite(value).all():
+            raise ContractError(f"{source}: {field_name} = {value.tolist()}: expected finite numbers")
+    robot = go2_joint_limits()
+    torque = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in GO2_JOINTS])
+    for i, name in enumerate(GO2_JOINTS):
+        lo, hi = c.joint_limits[i]
+        if lo < robot[i, 0] or hi > robot[i, 1]:
+            raise ContractError(f"{source}: joint_limits of {name} [{lo:g}, {hi:g}] rad are wider than the Go2's "
+                                f"[{robot[i, 0]:g}, {robot[i, 1]:g}] rad")
+        if c.torque_limits[i] > torque[i]:
+            raise ContractError(f"{source}: torque_limits of {name} {c.torque_limits[i]:g} N m exceeds the Go2's "
+                                f"motor limit {torque[i]:g} N m")
+        if not lo <= c.default_joint_pos[i] <= hi:
+            raise ContractError(f"{source}: default_joint_pos of {name} {c.default_joint_pos[i]:g} rad lies outside "
+                                f"its joint_limits [{lo:g}, {hi:g}] rad")
+        if not 0 < c.kp[i] <= KP_MAX:
+            raise ContractError(f"{source}: kp of {name} = {c.kp[i]:g} N m/rad: expected a gain in (0, {KP_MAX:g}] "
+                                f"N m/rad (the Go2 bounds of docs/deployment.md)")
+        if not 0 <= c.kd[i] <= KD_MAX:
+            raise ContractError(f"{source}: kd of {name} = {c.kd[i]:g} N m s/rad: expected a gain in [0, {KD_MAX:g}] "
+                                f"N m s/rad (the Go2 bounds of docs/deployment.md)")
+    lo, hi = CONTROL_DT_RANGE
+    if not lo <= c.control_dt <= hi:
+        raise ContractError(f"{source}: control_dt = {c.control_dt:g} s: expected a period in [{lo:g}, {hi:g}] s "
+                            f"(200 Hz to 20 Hz)")
 
 
 def load_contract(directory: str | os.PathLike) -> PolicyContract:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from quietpaw.config import atomic_write_bytes, save_json, to_dict
-from quietpaw.deploy.contract import FORMAT, JSON_FILE, ONNX_FILE, ContractError, load_exported, validate_metadata
+from quietpaw.config import atomic_write_bytes, check_output_dir, save_json, to_dict
+from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, go2_joint_limits, load_exported,
+                                     validate_metadata)
 from quietpaw.learn.policy import LoadedPolicy, load_policy
 from quietpaw.sim import go2
 from quietpaw.task import gait
@@ -76,6 +79,9 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
     defaults = CommandSampler(env.commands, np.random.default_rng(0)).fixed(1, 0.0)[0]
     offsets = gait.foot_offsets(defaults[None, PHASE], defaults[None, OFFSET], defaults[None, BOUND])[0]
     spec = go2.load_spec(env.sim.scene)
+    trained = np.array([spec.joint(n).range for n in go2.JOINT_NAMES])
+    robot = go2_joint_limits()  # never wider than the robot's (scene_mjx lets the rear thighs swing further)
+    limits = np.stack([np.maximum(trained[:, 0], robot[:, 0]), np.minimum(trained[:, 1], robot[:, 1])], axis=1)
     observation = [{"name": n, "size": s} for n, s in policy.obs_layout]
     if copies:
         observation.append({"name": "epsilon", "size": copies})
@@ -89,7 +95,7 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
         "kp": [float(env.sim.kp)] * 12,
         "kd": [float(env.sim.kd)] * 12,
         "torque_limits": [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES],
-        "joint_limits": [[float(v) for v in spec.joint(n).range] for n in go2.JOINT_NAMES],
+        "joint_limits": limits.tolist(),
         "control_dt": float(policy.dt),
         "observation": observation,
         "history_length": 1,
@@ -112,9 +118,12 @@ def random_observations(policy: LoadedPolicy, n: int, seed: int = 0) -> tuple[to
 
 
 def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportResult:
-    """Write OUT/policy.onnx and OUT/policy.json, then reload them through the contract and check
-    that onnxruntime reproduces the torch policy (ContractError above EXPORT_TOLERANCE)."""
+    """Write OUT/policy.onnx and OUT/policy.json, after checking them: both are written into a temporary
+    directory next to OUT, reloaded there through the contract and compared with the torch policy
+    (ContractError above EXPORT_TOLERANCE); only then do they replace OUT's files (policy.json last).
+    A refused export leaves a previous one in OUT untouched; other files in OUT are kept."""
     out_dir = Path(out_dir)
+    check_output_dir(out_dir, "export directory")
     graph = ExportGraph(policy).eval()
     for name, value in graph.state_dict().items():
         if value.is_floating_point() and not torch.isfinite(value).all():
@@ -131,13 +140,21 @@ def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportRes
         torch.onnx.export(graph, (full[:1],), buffer, input_names=["obs"], output_names=["actions"],
                           dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
         expected = policy.act(obs, eps[:, 0]).clamp(-graph.clip, graph.clip).numpy()
-    atomic_write_bytes(out_dir / ONNX_FILE, buffer.getvalue())
-    save_json(out_dir / JSON_FILE, metadata)
-    exported = load_exported(out_dir)
-    error = float(np.abs(exported.act(full.numpy()) - expected).max())
-    if error > EXPORT_TOLERANCE:
-        raise ContractError(f"{out_dir / ONNX_FILE} differs from the torch policy by {error:.3g} "
-                            f"(> {EXPORT_TOLERANCE}); the export is not trustworthy")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.", suffix=".tmp"))
+    try:
+        atomic_write_bytes(staging / ONNX_FILE, buffer.getvalue())
+        save_json(staging / JSON_FILE, metadata)
+        exported = load_exported(staging)
+        error = float(np.abs(exported.act(full.numpy()) - expected).max())
+        if error > EXPORT_TOLERANCE:
+            raise ContractError(f"{out_dir / ONNX_FILE}: onnxruntime differs from the torch policy by {error:.3g} "
+                                f"(> {EXPORT_TOLERANCE}); the export is not trustworthy and was not written")
+        out_dir.mkdir(exist_ok=True)
+        for name in (ONNX_FILE, JSON_FILE):
+            os.replace(staging / name, out_dir / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return ExportResult(out_dir / ONNX_FILE, out_dir / JSON_FILE, error)
 
 

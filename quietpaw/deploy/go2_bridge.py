@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quietpaw.config import ConfigError, save_csv
-from quietpaw.deploy.contract import (ContractError, ExportedPolicy, Measured, PolicyOutputError, load_exported,
-                                     projected_gravity)
+from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPolicy, Measured, PolicyOutputError,
+                                     check_go2_bounds, load_exported, projected_gravity)
 from quietpaw.deploy.safety import JointCommand, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
 if TYPE_CHECKING:
@@ -56,7 +56,8 @@ class BridgeConfig:
         simulated robot).  domain_id: DDS domain (the Go2 uses 0).
     epsilon: start value; None: the middle of the policy's range.  epsilon_step: per key press.
     vx, vy, yaw_rate: start velocity command (m/s, m/s, rad/s).
-    max_vx, max_vy, max_yaw_rate: command limits, reached at full stick deflection.
+    max_vx, max_vy, max_yaw_rate: command limits, reached at full stick deflection; at most the
+        training command range (`contract.COMMAND_LIMITS`: 2.25 m/s, 0.4 m/s, 1 rad/s).
     duration_s: stop (into damping) after this long in the control loop; None: until Ctrl-C.
     state_timeout_s: wait this long for the first rt/lowstate (s).
     rpc_timeout_s: wait this long for each motion-switcher / sport answer (s).
@@ -71,7 +72,7 @@ class BridgeConfig:
     vy: float = 0.0
     yaw_rate: float = 0.0
     max_vx: float = 1.5
-    max_vy: float = 0.5
+    max_vy: float = 0.4
     max_yaw_rate: float = 1.0
     duration_s: float | None = None
     state_timeout_s: float = 3.0
@@ -81,11 +82,21 @@ class BridgeConfig:
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate"):
-            limit = getattr(self, f"max_{name}")
+            limit, ceiling = getattr(self, f"max_{name}"), COMMAND_LIMITS[name]
+            if not 0 < limit <= ceiling:
+                raise ConfigError(f"max_{name} = {limit}: expected a limit in (0, {ceiling:g}] (the training "
+                                  f"command range)")
             if not (math.isfinite(getattr(self, name)) and abs(getattr(self, name)) <= limit):
                 raise ConfigError(f"{name} = {getattr(self, name)}: expected a number within +-{limit} (max_{name})")
-        if self.duration_s is not None and not self.duration_s > 0:
-            raise ConfigError(f"duration_s must be > 0 s or None, got {self.duration_s}")
+        if self.duration_s is not None and not 0 < self.duration_s < math.inf:
+            raise ConfigError(f"duration_s = {self.duration_s}: expected a time > 0 s, or None (until Ctrl-C)")
+        if not 0 < self.epsilon_step <= 1:
+            raise ConfigError(f"epsilon_step = {self.epsilon_step}: expected a step in (0, 1]")
+        for name in ("state_timeout_s", "rpc_timeout_s"):
+            if not 0 < getattr(self, name) < math.inf:
+                raise ConfigError(f"{name} = {getattr(self, name)}: expected a time > 0 s")
+        if not 0 <= self.stand_down_s < math.inf:
+            raise ConfigError(f"stand_down_s = {self.stand_down_s}: expected a time >= 0 s")
 
 
 class Mode(str, enum.Enum):
@@ -117,6 +128,7 @@ class Go2Controller:
 
     def __init__(self, policy: ExportedPolicy, cfg: BridgeConfig) -> None:
         c = policy.contract
+        check_go2_bounds(c, str(policy.directory))  # the values that drive the motors, again: never trusted
         if "base_lin_vel" in c.term_names:
             raise ContractError("the policy observes base_lin_vel, which the Go2's low-level state does not "
                                 "provide; deploy a policy without it")

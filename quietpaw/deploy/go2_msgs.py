@@ -44,6 +44,7 @@ L2, ly (sticks in [-1, 1], ly forward positive, lx right positive), 16 idle byte
 
 # No `from __future__ import annotations`: cyclonedds reads the field annotations as objects.
 import json
+import socket
 import struct
 from dataclasses import dataclass, field
 
@@ -353,5 +354,10 @@ def open_participant(domain_id: int, interface: str):
 
     if not (isinstance(domain_id, int) and 0 <= domain_id <= 232):
         raise ValueError(f"DDS domain id {domain_id!r}: expected an integer in [0, 232] (the Go2 uses 0)")
-    domain = Domain(domain_id, dds_config(interface))
+    config = dds_config(interface)
+    present = [name for _, name in socket.if_nameindex()]
+    if interface not in present:
+        raise ValueError(f"network interface {interface!r} does not exist on this machine; expected one of "
+                         f"{present} (the one facing the robot, or lo for the simulated robot)")
+    domain = Domain(domain_id, config)
     return domain, DomainParticipant(domain_id)

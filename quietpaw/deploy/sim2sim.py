@@ -5,8 +5,11 @@ changeable while it runs.
 The model is the project's (`go2.build_spec`, actuators made torque motors by
 `go2.torque_motor_model`); every physics step applies tau = clip(kp (q* - q) - kd qd, +-limit)
 with the policy's gains, as the robot's motor drivers do, and the policy runs at the contract's
-control period. The noise cost is the project's (`quietpaw.task.cost`, constants from
-policy.json) from every physics step. One CSV row per policy step.
+control period. The noise is measured from every physics step with the acoustic cost
+(`quietpaw.task.cost`, constants from policy.json; the default acoustic constants for a policy
+exported with another form) and the simulated microphone (`quietpaw.audio.synth`). One CSV row
+per policy step; the summary holds c_hat, its dB level, the microphone's dB(A), the mean normal
+touchdown speed, the cadence and the peak contact force.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from quietpaw.audio import synth
 from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import ExportedPolicy, Measured, projected_gravity
 from quietpaw.sim import go2
@@ -26,7 +30,8 @@ from quietpaw.task import cost as cost_mod
 
 FEET = go2.FEET
 CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")
-               + tuple(f"force_{f}" for f in FEET) + tuple(f"impact_{f}" for f in FEET) + ("cost", "tracking_error"))
+               + tuple(f"force_{f}" for f in FEET) + tuple(f"touchdown_{f}" for f in FEET)
+               + ("cost", "tracking_error"))  # touchdown_*: normal touchdown speed (m/s); cost: c_t of the step
 Schedule = tuple[tuple[float, float], ...]
 
 
@@ -121,7 +126,8 @@ class Sim2Sim:
         ix = go2.ModelIndex.of(self.model)
         self.qpos_adr, self.qvel_adr, self.act = ix.joints(c.joint_names)  # action order, by name
         self.index = ix
-        self.cost_cfg = cost_mod.CostConfig(**c.noise_cost)
+        self.cost_cfg = cost_mod.acoustic_measure(cost_mod.CostConfig(**c.noise_cost))
+        self.mass = float(self.model.body_subtreemass[self.model.body("base").id])
 
     def reset(self) -> None:
         m, d, c = self.model, self.data, self.policy.contract
@@ -155,8 +161,9 @@ class Sim2Sim:
         self.reset()
         S, ix = self.decimation, self.index
         contact = np.zeros((1, S, 4), dtype=bool)
-        force = np.zeros((1, S, 4))
-        foot_vel = np.zeros((1, S, 4, 3))
+        force, normal_force = np.zeros((1, S, 4)), np.zeros((1, S, 4))
+        foot_vel, foot_pos = np.zeros((1, S, 4, 3)), np.zeros((1, S, 4, 3))
+        log = {k: [] for k in synth.empty_log_arrays(1, 1)}
         prev_contact, prev_vel = np.zeros((1, 4), dtype=bool), np.zeros((1, 4, 3))
         touch = ix.touch[0]  # the trunk's contact sensor
         rows, fell = [], False
@@ -175,31 +182,46 @@ class Sim2Sim:
                 sd = d.sensordata
                 cs = sd[ix.contact]
                 contact[0, s], force[0, s] = cs[:, 0] > 0, np.linalg.norm(cs[:, 1:], axis=1)
-                foot_vel[0, s] = sd[ix.foot_vel]
+                normal_force[0, s] = np.abs(cs[:, 3])  # flat ground: the normal is z
+                foot_vel[0, s], foot_pos[0, s] = sd[ix.foot_vel], sd[ix.foot_pos]
                 trunk_touch |= bool(sd[touch] > 0)
-            v_imp = cost_mod.impact_speed(contact, foot_vel, prev_contact, prev_vel)
-            step_cost = float(cost_mod.substep_cost(self.cost_cfg, force, contact, v_imp).mean())
+            events = cost_mod.foot_events(contact, foot_vel, normal_force, prev_contact, prev_vel, self.mass)
+            step_cost = float(cost_mod.step_cost(self.cost_cfg, events, contact, force, m.opt.timestep)[0][0])
             prev_contact, prev_vel = contact[:, -1].copy(), foot_vel[:, -1].copy()
+            base = np.broadcast_to(d.qpos[0:3], (1, S, 3))
+            for key, value in synth.step_log_arrays(events, foot_pos, base).items():
+                log[key].append(value[0].copy())
             meas = self.measure()
             tilt = float(np.arccos(np.clip(-meas.projected_gravity[2], -1.0, 1.0)))
             tracking = float(np.hypot(live.vx - meas.base_lin_vel[0], live.vy - meas.base_lin_vel[1]))
             rows.append((t + c.control_dt, np.nan if live.epsilon is None else live.epsilon, live.vx, live.vy,
                          live.yaw_rate, *meas.base_lin_vel[:2], meas.base_ang_vel[2], float(d.qpos[2]), tilt,
-                         *force[0].max(axis=0), *v_imp[0].max(axis=0), step_cost, tracking))
+                         *force[0].max(axis=0), *events.normal_speed[0].max(axis=0), step_cost, tracking))
             if on_step is not None:
                 on_step(t + c.control_dt)
             if tilt > cfg.max_tilt or trunk_touch:
                 fell = True
                 break
-        return Sim2SimResult(rows, fell, self._summary(rows, fell))
+        contact_log = synth.ContactLog(m.opt.timestep, **{k: np.concatenate(v) for k, v in log.items()})
+        return Sim2SimResult(rows, fell, self._summary(rows, fell, contact_log))
 
-    def _summary(self, rows, fell: bool) -> dict[str, float]:
+    def _summary(self, rows, fell: bool, log: synth.ContactLog) -> dict[str, float]:
+        """Means over the run (tracking and speed after settle_s); the noise over the settled part."""
         a = np.array(rows)
         col = {n: i for i, n in enumerate(CSV_COLUMNS)}
-        settled = a[a[:, col["t"]] > self.cfg.settle_s] if len(a) else a
+        after = a[:, col["t"]] > self.cfg.settle_s
+        settled = a[after] if len(a) else a
         mean = (lambda name: float(settled[:, col[name]].mean())) if len(settled) else (lambda name: float("nan"))
-        return {"duration_s": float(a[-1, col["t"]]), "fell": float(fell), "cost": float(a[:, col["cost"]].mean()),
-                "tracking_error": mean("tracking_error"), "vx": mean("vx"), "base_height": mean("base_height")}
+        start = int(round(self.cfg.settle_s / log.dt)) if after.any() else 0
+        quiet = synth.ContactLog(log.dt, *(getattr(log, k)[start:] for k in synth.LOG_FIELDS))
+        mean_cost = float(settled[:, col["cost"]].mean()) if len(settled) else float("nan")
+        touchdown_speed, cadence = quiet.touchdown_stats()
+        forces = a[:, [col[f"force_{f}"] for f in FEET]]
+        return {"duration_s": float(a[-1, col["t"]]), "fell": float(fell),
+                "cost": float(self.cost_cfg.normalized(mean_cost)), "cost_db": float(self.cost_cfg.db_re_ref(mean_cost)),
+                "db_a": synth.db_proxy(quiet), "touchdown_speed": touchdown_speed, "cadence": cadence,
+                "peak_force": float(forces.max()), "tracking_error": mean("tracking_error"), "vx": mean("vx"),
+                "base_height": mean("base_height")}
 
 
 def run_sim2sim(policy: ExportedPolicy, cfg: Sim2SimConfig, viewer: bool = False) -> Sim2SimResult:
@@ -253,10 +275,12 @@ def transfer_table(policy: ExportedPolicy, epsilons=(0.0, 0.5, 1.0), vx: float =
 
 
 def markdown_table(rows: list[dict]) -> str:
-    lines = ["| model | epsilon | tracking error (m/s) | mean vx (m/s) | noise cost | fell |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| model | epsilon | tracking error (m/s) | mean vx (m/s) | normalized cost | level (dB re E_ref) "
+             "| mic dB(A) | touchdown speed (m/s) | cadence (steps/s) | peak force (N) | fell |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         eps = "-" if r["epsilon"] is None else f"{r['epsilon']:g}"
-        lines.append(f"| {r['model']} | {eps} | {r['tracking_error']:.3f} | {r['vx']:.3f} | "
-                     f"{r['cost']:.4f} | {'yes' if r['fell'] else 'no'} |")
+        lines.append(f"| {r['model']} | {eps} | {r['tracking_error']:.3f} | {r['vx']:.3f} | {r['cost']:.3f} | "
+                     f"{r['cost_db']:.1f} | {r['db_a']:.1f} | {r['touchdown_speed']:.2f} | {r['cadence']:.1f} | "
+                     f"{r['peak_force']:.0f} | {'yes' if r['fell'] else 'no'} |")
     return "\n".join(lines) + "\n"

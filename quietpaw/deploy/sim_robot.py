@@ -73,6 +73,8 @@ class SimRobotConfig:
 @dataclass
 class _Report:
     commands: int = 0  # accepted low-level commands
+    requests: int = 0  # service (RPC) requests received
+    command_writers: int = 0  # rt/lowcmd writers ever matched (a deploy that opened DDS)
     bad_crc: int = 0
     ignored_in_sport_mode: int = 0
     stand_down_at: float | None = None  # wall s since start
@@ -80,7 +82,8 @@ class _Report:
     first_command_at: float | None = None
     tipped_at: float | None = None
     last_command: dict | None = None
-    trace: list = field(default_factory=list)  # [t, base height m, base vx world m/s, tilt rad, kp mean, kd mean]
+    # [t, base height m, base vx world m/s, tilt rad, kp mean, kd mean, then the commanded q of motor slots 0..11 rad]
+    trace: list = field(default_factory=list)
 
 
 class SimGo2:
@@ -174,6 +177,7 @@ class SimGo2:
             for req in reader.take(N=8):
                 if not isinstance(req, msgs.Request_):
                     continue
+                self.report.requests += 1
                 api = req.header.identity.api_id
                 code, data = 0, ""
                 if name == "motion_switcher" and api == msgs.API_CHECK_MODE:
@@ -238,13 +242,15 @@ class SimGo2:
                 self._publish(t)
             if t >= next_trace:
                 kp, kd = (float(self.cmd[2].mean()), float(self.cmd[3].mean())) if self.cmd else (math.nan, math.nan)
+                q_cmd = self.cmd[0].tolist() if self.cmd else [math.nan] * 12
                 r.trace.append([round(t, 4), float(d.qpos[2]), float(d.qvel[0]), tilt(projected_gravity(d.qpos[3:7])),
-                                kp, kd])
+                                kp, kd, *q_cmd])
                 next_trace += cfg.trace_every_s
             k += 1
             delay = start + k * cfg.physics_dt - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+        self.report.command_writers = self.cmd_reader.get_subscription_matched_status().total_count
         return self.report
 
 

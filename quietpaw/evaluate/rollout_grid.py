@@ -25,27 +25,29 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from quietpaw.audio.synth import ContactLog, db_proxy, get_surface
+from quietpaw.audio.synth import ContactLog, db_proxy, empty_log_arrays, get_surface, step_log_arrays
 from quietpaw.config import ConfigError, save_csv, save_json, to_dict
 from quietpaw.evaluate.report import CSV_NAME
 from quietpaw.learn.policy import LoadedPolicy, load_policy
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import check_kind
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.cost import CostConfig
 from quietpaw.task.env import Go2Env
 
 DEFAULT_EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # SPEC §4
 DEFAULT_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25)  # SPEC §4, m/s
 CHECKPOINTS = ("best", "last")
+SHIPPED_CHECKPOINT = "policy.pt"  # the single checkpoint of a shipped policy directory (policies/)
 SUMMARY_NAME = "summary.json"
 TOP_FRACTION = 0.1  # impact_force_top10: mean of this top fraction of in-contact substep forces
 COLUMNS = (  # eval.csv, in this order
-    "run", "method", "seed", "terrain", "epsilon", "cost_weight", "vx", "episodes", "cost", "cost_std",
-    "violation", "tracking_error", "tracking_error_std", "fall_rate", "impact_speed_sq", "impact_force_top10",
-    "db_proxy",
+    "run", "method", "seed", "terrain", "epsilon", "cost_weight", "vx", "episodes", "cost", "cost_std", "cost_db",
+    "violation", "tracking_error", "tracking_error_std", "fall_rate", "touchdown_speed", "cadence",
+    "impact_speed_sq", "impact_force_top10", "db_a",
 )
-AVERAGED = ("cost", "violation", "tracking_error", "fall_rate", "impact_speed_sq", "impact_force_top10",
-            "db_proxy")  # summary.json: means over a run's cells
+AVERAGED = ("cost", "cost_db", "violation", "tracking_error", "fall_rate", "touchdown_speed", "cadence",
+            "impact_speed_sq", "impact_force_top10", "db_a")  # summary.json: means over a run's cells
 
 
 @dataclass
@@ -61,7 +63,9 @@ class GridConfig:
     duration_s: episode length (s); None uses the run's environment config (20 s).
     settle_s: tracking error is averaged over the steps after this time (s) into the episode.
     checkpoint: "last" (end of training) or "best" (best training score) of each run directory.
-    audio: compute the dB proxy (simulated microphone on the first episode of each cell).
+    audio: compute the simulated microphone's dB(A) (on the first episode of each cell).
+    cost_form: measure the noise with this cost form (its default constants) instead of the
+        run's own; None keeps the run's (`quietpaw.task.cost.COST_FORMS`). The policy is unchanged.
     surface: floor of the simulated microphone, a name in `quietpaw.audio.synth.SURFACES`.
     seed: evaluation seed of the initial states (not the training seed).
     physics_threads: simulation threads (None: all cores).
@@ -76,6 +80,7 @@ class GridConfig:
     checkpoint: str = "last"
     audio: bool = True
     surface: str = "hard"
+    cost_form: str | None = None
     seed: int = 0
     physics_threads: int | None = 2
 
@@ -97,6 +102,8 @@ class GridConfig:
         if self.checkpoint not in CHECKPOINTS:
             raise ConfigError(f"checkpoint = {self.checkpoint!r}: expected one of {list(CHECKPOINTS)}")
         get_surface(self.surface)
+        if self.cost_form is not None:
+            CostConfig(form=self.cost_form)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: expected an integer >= 0")
         if self.physics_threads is not None and not (isinstance(self.physics_threads, int)
@@ -165,6 +172,8 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
     if not path.is_dir():
         raise FileNotFoundError(f"run {path}: not a directory; expected a training run directory")
     ckpt = path / f"{grid.checkpoint}.pt"
+    if (path / SHIPPED_CHECKPOINT).is_file() and not any((path / f"{c}.pt").is_file() for c in CHECKPOINTS):
+        ckpt = path / SHIPPED_CHECKPOINT  # a shipped policy directory holds one checkpoint
     if not ckpt.is_file():
         others = [p.name for p in (path / f"{c}.pt" for c in CHECKPOINTS) if p.is_file()]
         hint = f"it holds {', '.join(others)}: pick that with --checkpoint" if others else "train it first"
@@ -176,6 +185,8 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
     env = dataclasses.replace(policy.config.env.evaluation(), terrain=grid.terrain or policy.config.terrain)
     if grid.duration_s is not None:
         env.episode_length_s = grid.duration_s
+    if grid.cost_form is not None and grid.cost_form != env.cost.form:
+        env.cost = CostConfig(form=grid.cost_form)
     if grid.settle_s >= env.episode_length_s:
         raise ConfigError(f"settle_s = {grid.settle_s:g} s: expected less than the episode length "
                           f"{env.episode_length_s:g} s of run {name}; lower --settle or raise --duration")
@@ -250,19 +261,21 @@ class FirstEpisodes:
     def __init__(self, env: Go2Env, settle_steps: int, audio_envs: np.ndarray, base_pos: np.ndarray) -> None:
         n, steps, subs = env.num_envs, env.max_episode_steps, env.engine.decimation
         self.subs, self.settle_steps, self.physics_dt = subs, settle_steps, env.engine.physics_dt
+        self.policy_dt, self.cost_cfg = env.dt, env.cfg.cost
         self.active = np.ones(n, dtype=bool)  # still in its first episode
-        self.cost = np.full(n, np.nan)  # normalized episode cost
+        self.cost = np.full(n, np.nan)  # normalized episode cost c_hat
+        self.mean_cost = np.full(n, np.nan)  # episode mean of the per-step cost c_t
         self.fell = np.zeros(n, dtype=bool)  # ended before the time limit
         self.tracking_sum, self.tracking_steps = np.zeros(n), np.zeros(n)
-        self.impact_sq_sum, self.touchdowns = np.zeros(n), np.zeros(n)
+        # normal touchdown speeds: their sum, sum of squares and count
+        self.normal_sum, self.impact_sq_sum, self.touchdowns = np.zeros(n), np.zeros(n), np.zeros(n)
         self.forces = np.full((n, steps * subs * 4), np.nan, dtype=np.float32)
         self.steps = np.zeros(n, dtype=np.int64)  # policy steps of the first episode so far
         self.t = 0  # policy steps taken by the batch
         self.audio_envs = audio_envs
         self.base_prev = base_pos[audio_envs].copy()
         a, t = audio_envs.size, steps * subs
-        self.log = {"impact_speed": np.zeros((a, t, 4), np.float32), "contact_force": np.zeros((a, t, 4), np.float32),
-                    "foot_pos": np.zeros((a, t, 4, 3), np.float32), "base_pos": np.zeros((a, t, 3), np.float32)}
+        self.log = empty_log_arrays(a, t)
 
     def record(self, env: Go2Env, step) -> None:
         """Add the policy step `env` has just taken (`step` its StepResult)."""
@@ -270,13 +283,16 @@ class FirstEpisodes:
         done = step.done.numpy()
         ended = rec & done
         self.cost[ended] = step.info["episode_cost"].numpy()[ended]
+        self.mean_cost[ended] = step.info["episode_mean_cost"].numpy()[ended]
         self.fell[ended] = ~step.time_out.numpy()[ended]
         if t >= self.settle_steps:
             self.tracking_sum[rec] += step.info["tracking_error"].numpy()[rec]
             self.tracking_steps[rec] += 1
-        sub, v = env.last_substeps, env.last_impact_speed
-        self.impact_sq_sum[rec] += np.square(v[rec]).sum(axis=(1, 2))
-        self.touchdowns[rec] += (v[rec] > 0).sum(axis=(1, 2))
+        sub, ev = env.last_substeps, env.last_events
+        u = ev.normal_speed[rec]
+        self.normal_sum[rec] += u.sum(axis=(1, 2))
+        self.impact_sq_sum[rec] += np.square(u).sum(axis=(1, 2))
+        self.touchdowns[rec] += ev.touchdown[rec].sum(axis=(1, 2))
         self.forces[rec, t * s * 4:(t + 1) * s * 4] = np.where(sub.contact, sub.contact_force, np.nan)[rec].reshape(
             -1, s * 4)
         if self.audio_envs.size:
@@ -288,15 +304,20 @@ class FirstEpisodes:
     def _record_audio(self, env: Go2Env, t: int, rec: np.ndarray) -> None:
         sub, ids, s = env.last_substeps, self.audio_envs[rec], self.subs
         span = slice(t * s, (t + 1) * s)
-        self.log["impact_speed"][rec, span] = env.last_impact_speed[ids]
-        self.log["contact_force"][rec, span] = sub.contact_force[ids]
-        self.log["foot_pos"][rec, span] = sub.foot_pos[ids]
         # The trunk position is known per policy step (before any reset): interpolate it over
         # the substeps.
         now = env.last_state.base_pos[self.audio_envs]
         prev, frac = self.base_prev[:, None], np.arange(1, s + 1)[None, :, None] / s
-        self.log["base_pos"][rec, span] = (prev + frac * (now[:, None] - prev))[rec]
+        base = (prev + frac * (now[:, None] - prev))[rec]
+        step = step_log_arrays(env.last_events[ids], sub.foot_pos[ids], base)
+        for key, value in step.items():
+            self.log[key][rec, span] = value
         self.base_prev[rec] = now[rec]
+
+    def cost_db(self, envs: np.ndarray) -> float:
+        """The level of environments `envs` in dB re E_ref, 10 log10 of their mean episode energy
+        E_bar / E_ref (acoustic cost; NaN for the other forms, -inf if silent)."""
+        return float(self.cost_cfg.db_re_ref(np.mean(self.mean_cost[envs])))
 
     def contact_log(self, i: int) -> ContactLog:
         """The ContactLog of the i-th environment of `audio_envs` (its first episode)."""
@@ -358,20 +379,21 @@ def cell_metrics(first: FirstEpisodes, envs: np.ndarray, epsilon: float, grid: G
     touchdowns = first.touchdowns[envs].sum()
     db = math.nan
     if grid.audio:
-        log = first.contact_log(int(np.flatnonzero(np.isin(first.audio_envs, envs))[0]))
-        if log.impact_speed.any() or np.diff(log.contact_force, axis=0).any():  # otherwise: silent
-            db = db_proxy(log, grid.surface)
+        db = db_proxy(first.contact_log(int(np.flatnonzero(np.isin(first.audio_envs, envs))[0])), grid.surface)
     return {
         "episodes": int(envs.size),
         "cost": float(cost.mean()),
         "cost_std": float(cost.std()),
+        "cost_db": first.cost_db(envs),
         "violation": float(np.maximum(cost - epsilon, 0.0).mean()) if math.isfinite(epsilon) else math.nan,
         "tracking_error": _mean(tracking),
         "tracking_error_std": float(np.nanstd(tracking)) if np.isfinite(tracking).any() else math.nan,
         "fall_rate": float(first.fell[envs].mean()),
+        "touchdown_speed": float(first.normal_sum[envs].sum() / touchdowns) if touchdowns else math.nan,
+        "cadence": float(touchdowns / (first.steps[envs].sum() * first.policy_dt)),
         "impact_speed_sq": float(first.impact_sq_sum[envs].sum() / touchdowns) if touchdowns else math.nan,
         "impact_force_top10": float(top.mean()) if top.size else math.nan,
-        "db_proxy": float(db),
+        "db_a": float(db),
     }
 
 

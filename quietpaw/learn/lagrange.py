@@ -4,12 +4,18 @@ Environment i has its own constraint level eps_i and its own multiplier lambda_i
 N controllers are updated together with vector operations, once per iteration:
 
     J_i     <- a_J J_i + (1 - a_J) Jhat_i                  cost smoothing across iterations
-    delta_i  = J_i - eps_i
+    delta_i  = L(J_i) - eps_i
     I_i     <- clip(I_i + K_i delta_i, 0, lambda_max)      integral (capped: anti-windup)
     P_i     <- a_P P_i + (1 - a_P) delta_i                 proportional term on an EMA of delta
     Jd_i    <- a_D Jd_i + (1 - a_D) J_i
-    D_i      = max(0, Jd_i - Jd_i[d_delay iterations ago]) derivative term: only rises count
+    D_i      = max(0, L(Jd_i) - L(Jd_i[d_delay ago]))      derivative term: only rises count
     lambda_i = clip(K_p P_i + I_i + K_d D_i, 0, lambda_max)
+
+J is smoothed in the cost's own units (a mean of energies, for the acoustic cost); L maps
+it to the normalized units epsilon is in. For the acoustic cost (SPEC Sec. 2) L(J) =
+1 + (10/dL) log10(J), J = E_bar / E_ref, unclipped: the error is in dB scaled by the knob's
+span (1 dB = 1/dL = 0.05 at dL 20), so a gait 6 dB too loud pushes as hard at epsilon 0.1
+as at 0.9. For the monotone and literal costs L is the identity.
 
 Which J. The constraint is on the normalized episode cost, the mean of c_t over an
 episode. Episodes last 20 s = 1000 policy steps, so with 24 steps per iteration an
@@ -23,8 +29,8 @@ update every EMA starts at its first sample, so no term starts from an artificia
 Why these gains (`LagrangeConfig` defaults: K_p 1.0, K_i 0.05, K_d 0.5, delay 10,
 a_P = a_D = 0.9, lambda_max 10). The reference implementation's K_p 0.1, K_i 0.01,
 K_d 0.01 are for episode-summed costs with budgets around 25, updated once per epoch
-of ~20 episodes. Here delta is a normalized cost (|delta| <= 1, typically 0.05-0.3),
-about 100x smaller, and an iteration is ~20x shorter than such an epoch. With K_i 0.05 a
+of ~20 episodes. Here delta is a normalized level (|delta| <= 1, typically 0.05-0.5,
+i.e. 1-10 dB at dL 20), about 100x smaller, and an iteration is ~20x shorter than such an epoch. With K_i 0.05 a
 constant violation of 0.2 adds 0.01 per iteration, i.e. lambda 1 after ~100 iterations
 (~5% of a CPU run), fast enough to act within the run yet slow against the per-env noise
 of Jhat (its random walk in I stays ~10x below its drift). K_p 1.0 gives an immediate
@@ -32,12 +38,13 @@ response of the size of the violation; K_d 0.5 damps overshoot when J climbs qui
 The EMAs stay at 0.9 (not the reference 0.95) because J is already smoothed: more lag
 in the loop would make the controller oscillate. lambda_max 10: the Lagrangian
 advantage weighs A_r by 1/(1+lambda) and A_c by lambda/(1+lambda); at 10 the reward
-keeps 9% of the weight. eps = 0 is not attainable (standing still still costs the
-contact-force term), so the lowest-eps environments sit at the cap, and the cap is what
-bounds how much tracking they give up.
+keeps 9% of the weight. The cap is what bounds how much tracking the lowest-eps
+environments give up when their level is out of reach while walking.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 
@@ -45,13 +52,24 @@ from quietpaw.config import ConfigError
 from quietpaw.learn.config import LagrangeConfig
 
 
-class PIDLagrangian:
-    """Vectorised PID Lagrange multipliers for constraint levels `epsilon` [N]."""
+def identity_level(cost: torch.Tensor) -> torch.Tensor:
+    return cost
 
-    def __init__(self, cfg: LagrangeConfig, epsilon: torch.Tensor) -> None:
+
+class PIDLagrangian:
+    """Vectorised PID Lagrange multipliers for constraint levels `epsilon` [N].
+
+    `level` maps the smoothed mean per-step cost J to the normalized units epsilon is in
+    (for the acoustic cost: 1 + (10/dL) log10(J), `CostConfig.level`; the identity for the
+    costs that are already normalized), so delta = level(J) - eps is a dB error scaled by dL.
+    """
+
+    def __init__(self, cfg: LagrangeConfig, epsilon: torch.Tensor,
+                 level: Callable[[torch.Tensor], torch.Tensor] = identity_level) -> None:
         if epsilon.ndim != 1 or not bool(torch.isfinite(epsilon).all()):
             raise ConfigError(f"epsilon: expected a 1-d tensor of finite constraint levels, got {epsilon}")
         self.cfg = cfg
+        self.level = level
         self.epsilon = epsilon.float().clone()
         n = epsilon.shape[0]
         self.cost = torch.zeros(n)  # J_i, smoothed normalized cost
@@ -77,18 +95,20 @@ class PIDLagrangian:
             self.initialized = True
         else:
             self.cost = c.cost_ema_alpha * self.cost + (1 - c.cost_ema_alpha) * j_hat
-        delta = self.cost - self.epsilon
+        delta = self.level(self.cost) - self.epsilon
         self.integral = (self.integral + c.ki * delta).clamp(0.0, c.lambda_max)
         self.delta_p = c.p_ema_alpha * self.delta_p + (1 - c.p_ema_alpha) * delta
         self.cost_d = c.d_ema_alpha * self.cost_d + (1 - c.d_ema_alpha) * self.cost
-        derivative = (self.cost_d - self.cost_d_history[0]).clamp(min=0.0)
+        derivative = (self.level(self.cost_d) - self.level(self.cost_d_history[0])).clamp(min=0.0)
         self.cost_d_history = torch.cat([self.cost_d_history[1:], self.cost_d[None]])
         self.lagrange = (c.kp * self.delta_p + self.integral + c.kd * derivative).clamp(0.0, c.lambda_max)
         return self.lagrange
 
     def violation(self) -> torch.Tensor:
-        """max(0, J_i - eps_i) per environment [N] (0 before the first update)."""
-        return (self.cost - self.epsilon).clamp(min=0.0) if self.initialized else torch.zeros_like(self.cost)
+        """max(0, level(J_i) - eps_i) per environment [N] (0 before the first update)."""
+        if not self.initialized:
+            return torch.zeros_like(self.cost)
+        return (self.level(self.cost) - self.epsilon).clamp(min=0.0)
 
     _STATE = ("epsilon", "cost", "integral", "delta_p", "cost_d", "cost_d_history", "lagrange")
 

@@ -6,27 +6,36 @@ Run directory layout:
     tensorboard/    the same metrics plus the env's episode terms, for TensorBoard
     last.pt         latest checkpoint (every checkpoint_interval iterations and at the end)
     best.pt         checkpoint with the lowest score so far (see `score`)
+    .lock           the advisory lock of the one process writing the run (`RunLock`), and its name
+
+One writer per run directory: `Runner.create` and `Runner.resume` take the lock first and refuse a
+directory another process holds. Files are written atomically (a temporary file, then a rename);
+temporaries a crash left behind are removed when the next writer starts.
 
 A checkpoint holds networks, normalizers, optimizer and learning rate, PID multiplier
 state, the RNG state, the iteration count, the config and the score window, so
 `Runner.resume` continues at the checkpointed iteration (iterations after it are
-redone; their CSV rows and TensorBoard events are dropped). The simulator's own state
+redone; their CSV rows and TensorBoard events are dropped). A run stopped before its first
+checkpoint is started over by `Runner.resume`, from its saved config.json. The simulator's own state
 is not checkpointed: a resumed run starts fresh episodes, seeded by (seed, iteration).
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import math
+import os
 import shutil
+import socket
 import time
 from collections import deque
 from pathlib import Path
 
 import numpy as np
 
-from quietpaw.config import ConfigError, atomic_write_bytes, from_dict, save_json, to_dict
+from quietpaw.config import TEMP_SUFFIX, ConfigError, atomic_write_bytes, from_dict, load_json, save_json, to_dict
 from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.trainer import EPSILON_BINS, Trainer, bin_name
@@ -39,7 +48,42 @@ COLUMNS = (
     *(bin_name(lo, hi) for lo, hi in EPSILON_BINS),
 )
 RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", "tensorboard")
+LOCK_FILE = ".lock"
 SCORE_WINDOW = 10  # iterations averaged by the best-checkpoint score
+
+
+class RunDirectoryBusy(ConfigError):
+    """Another process is writing the run directory."""
+
+
+class RunLock:
+    """The one-writer lock of a run directory: an exclusive `flock` on RUN/.lock, which also holds the
+    holder's pid, host and start time for the refusal message. Advisory, and dropped by the kernel when
+    the holder's process ends however it ends (kill -9 included), so a crash never leaves it held."""
+
+    def __init__(self, run_dir: Path) -> None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        fd = os.open(run_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 512).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise RunDirectoryBusy(f"run directory {run_dir} is in use by {holder}: one writer per run; wait for "
+                                   f"it to end (or stop it), or choose another --run-dir") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"quietpaw train (pid {os.getpid()} on {socket.gethostname()}, since "
+                     f"{time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode())
+        self._fd: int | None = fd
+        for orphan in run_dir.glob(f".*{TEMP_SUFFIX}"):  # an atomic write a crash interrupted
+            orphan.unlink()
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor drops the flock
+            self._fd = None
+
+    __del__ = release
 
 
 def score(metrics: dict[str, float]) -> float:
@@ -93,8 +137,12 @@ def _fmt(value: float) -> str:
 class Runner:
     """Trains `cfg` into `run_dir`; build with `Runner.create` (new run) or `Runner.resume`."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, checkpoint: dict | None) -> None:
-        self.cfg, self.run_dir, self.checkpoint = cfg, Path(run_dir), checkpoint
+    def __init__(self, cfg: TrainConfig, run_dir: Path, checkpoint: dict | None, lock: RunLock,
+                 restarted: bool = False) -> None:
+        """Use `create` or `resume`, which take `lock`. `restarted`: a resume found no checkpoint and
+        started the run over."""
+        self.cfg, self.run_dir, self.checkpoint, self.lock = cfg, Path(run_dir), checkpoint, lock
+        self.restarted = restarted
         self.start_iteration = int(checkpoint["iteration"]) if checkpoint else 0
         self.env = None
         self.trainer: Trainer | None = None
@@ -106,28 +154,45 @@ class Runner:
     def create(cls, cfg: TrainConfig, run_dir: str | Path, force: bool = False) -> Runner:
         """A new run; an existing run directory is refused unless `force` (which deletes its run files)."""
         run_dir = Path(run_dir)
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ConfigError(f"run directory {run_dir} is an existing file; expected a directory")
+        lock = RunLock(run_dir)
         present = [name for name in RUN_FILES if (run_dir / name).exists()]
         if present and not force:
+            lock.release()
             raise FileExistsError(f"run directory {run_dir} already holds a run ({', '.join(present)}); "
                                   "use --resume to continue it or --force to start over")
-        for name in present:
-            _remove(run_dir / name)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        return cls(cfg, run_dir, None)
+        _remove_run_files(run_dir)
+        return cls(cfg, run_dir, None, lock)
 
     @classmethod
     def resume(cls, run_dir: str | Path, iterations: int | None = None, torch_threads: int | None = None,
-               physics_threads: int | None = None) -> Runner:
+               physics_threads: int | None = None, checkpoint_interval: int | None = None) -> Runner:
         """Continue the run in `run_dir` from last.pt with its saved config; `iterations` may extend
-        (not shorten) the run, and the thread counts may change (they do not change the results' meaning)."""
+        (not shorten) the run, and the thread counts and the checkpoint interval may change (they do not
+        change the results' meaning). A run stopped before its first checkpoint (config.json, no last.pt)
+        is started over from its config.json (`restarted`)."""
         run_dir = Path(run_dir)
-        checkpoint = load_checkpoint(run_dir / "last.pt")
-        if iterations is not None and iterations < checkpoint["iteration"]:
-            raise ConfigError(f"iterations = {iterations}: expected at least the checkpointed "
-                              f"iteration {checkpoint['iteration']} of {run_dir / 'last.pt'}")
-        changes = {"iterations": iterations, "torch_threads": torch_threads, "physics_threads": physics_threads}
-        data = {**checkpoint["config"], **{k: v for k, v in changes.items() if v is not None}}
-        return cls(from_dict(TrainConfig, data), run_dir, checkpoint)
+        if not ((run_dir / "last.pt").exists() or (run_dir / "config.json").is_file()):
+            raise FileNotFoundError(f"no run to resume in {run_dir} (neither last.pt nor config.json); start it "
+                                    f"without --resume")
+        lock = RunLock(run_dir)
+        try:
+            changes = {"iterations": iterations, "torch_threads": torch_threads, "physics_threads": physics_threads,
+                       "checkpoint_interval": checkpoint_interval}
+            changes = {k: v for k, v in changes.items() if v is not None}
+            if not (run_dir / "last.pt").exists():
+                cfg = from_dict(TrainConfig, {**load_json(run_dir / "config.json"), **changes})
+                _remove_run_files(run_dir)
+                return cls(cfg, run_dir, None, lock, restarted=True)
+            checkpoint = load_checkpoint(run_dir / "last.pt")
+            if iterations is not None and iterations < checkpoint["iteration"]:
+                raise ConfigError(f"iterations = {iterations}: expected at least the checkpointed "
+                                  f"iteration {checkpoint['iteration']} of {run_dir / 'last.pt'}")
+            return cls(from_dict(TrainConfig, {**checkpoint["config"], **changes}), run_dir, checkpoint, lock)
+        except BaseException:
+            lock.release()
+            raise
 
     def setup(self) -> Trainer:
         """Write config.json, start metrics.csv (kept through the checkpoint), build the env and
@@ -137,10 +202,10 @@ class Runner:
         if self.trainer is not None:
             return self.trainer
         cfg, ckpt, start = self.cfg, self.checkpoint, self.start_iteration
-        save_json(self.run_dir / "config.json", cfg)
-        self.log = MetricsLog(self.run_dir / "metrics.csv", start if ckpt else None)
-        self.env = Go2Env(cfg.env, cfg.num_envs, seed=env_seed(cfg.seed, start), num_threads=cfg.physics_threads)
         try:
+            save_json(self.run_dir / "config.json", cfg)
+            self.log = MetricsLog(self.run_dir / "metrics.csv", start if ckpt else None)
+            self.env = Go2Env(cfg.env, cfg.num_envs, seed=env_seed(cfg.seed, start), num_threads=cfg.physics_threads)
             self.trainer = Trainer(cfg, self.env)
         except BaseException:
             self.close()
@@ -152,10 +217,11 @@ class Runner:
         return self.trainer
 
     def close(self) -> None:
-        """Release the simulator (the trainer is unusable afterwards)."""
+        """Release the simulator and the run directory's lock (the trainer is unusable afterwards)."""
         if self.env is not None:
             self.env.close()
             self.env = None
+        self.lock.release()
 
     def learn(self, progress: bool = True) -> dict[str, float]:
         """Train until cfg.iterations; returns the last iteration's metrics ({} if none ran)."""
@@ -206,8 +272,10 @@ class Runner:
         save_checkpoint(self.run_dir / "last.pt", payload)
 
 
-def _remove(path: Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path)
-    else:
-        path.unlink()
+def _remove_run_files(run_dir: Path) -> None:
+    for name in RUN_FILES:
+        path = run_dir / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()

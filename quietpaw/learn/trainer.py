@@ -44,7 +44,7 @@ class Trainer:
         self.lagrange = None
         if self.method.constrained:
             self.lagrange = PIDLagrangian(cfg.lagrange, self.epsilon[:1] if self.method.shared_lagrange
-                                          else self.epsilon)
+                                          else self.epsilon, self.cost_level)
         self.storage = RolloutStorage(cfg.ppo.num_steps, cfg.num_envs, env.num_obs, env.num_critic_obs,
                                       env.num_actions, self.epsilon)
         self.generator = torch.Generator().manual_seed(cfg.seed)  # action noise and minibatch order
@@ -52,6 +52,10 @@ class Trainer:
         self.episode_returns: deque[float] = deque(maxlen=EPISODE_WINDOW)
         self.episode_costs: deque[float] = deque(maxlen=EPISODE_WINDOW)
         self.episode_return = torch.zeros(cfg.num_envs)
+
+    def cost_level(self, mean_cost: torch.Tensor) -> torch.Tensor:
+        """The normalized (for the acoustic cost: dB-linear, unclipped) level of mean per-step costs."""
+        return torch.from_numpy(self.cfg.env.cost.level(mean_cost.double().numpy())).float()
 
     def current_lagrange(self) -> torch.Tensor:
         """lambda_i [N] (a shared multiplier repeated; zeros for unconstrained methods)."""
@@ -157,7 +161,9 @@ class Trainer:
         for lo, hi in EPSILON_BINS:
             below = self.epsilon <= hi if hi == 1.0 else self.epsilon < hi
             inside = (self.epsilon >= lo) & below
-            metrics[bin_name(lo, hi)] = float(env_cost[inside].mean()) if bool(inside.any()) else nan
+            # the bin's normalized cost: c_hat of its environments' mean per-step cost
+            metrics[bin_name(lo, hi)] = (float(cfg.env.cost.normalized(float(env_cost[inside].mean())))
+                                         if bool(inside.any()) else nan)
         return metrics
 
     def state_dict(self) -> dict:

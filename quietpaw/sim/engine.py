@@ -20,6 +20,8 @@ class Substeps:
 
     contact: (N, S, 4) bool, foot touching anything after the substep.
     contact_force: (N, S, 4) contact force magnitude per foot (N).
+    normal_force: (N, S, 4) contact force component along the ground normal per foot (N).
+    ground_normal: (N, S, 4, 3) unit ground normal under each foot, or None on flat ground (z).
     foot_vel: (N, S, 4, 3) world-frame foot-site velocity (m/s).
     foot_pos: (N, S, 4, 3) world-frame foot-site position (m).
     body_touch: (N, len(quietpaw.sim.go2.TOUCH_BODIES)) bool, that body (trunk, hips, thighs) touched
@@ -29,6 +31,8 @@ class Substeps:
 
     contact: np.ndarray
     contact_force: np.ndarray
+    normal_force: np.ndarray
+    ground_normal: np.ndarray | None
     foot_vel: np.ndarray
     foot_pos: np.ndarray
     body_touch: np.ndarray

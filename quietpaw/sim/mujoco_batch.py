@@ -16,6 +16,10 @@ from mujoco import batch as mjb
 from quietpaw.sim import go2, terrain as terrain_mod
 from quietpaw.sim.engine import State, Substeps
 
+# `Batch.warning` is (nsim, mjNWARNING, 2) of mjWarningStat {lastinfo, number}: the count is field 1.
+# (lastinfo is e.g. the index of the bad qpos element, 0 for the first: it cannot tell a warning.)
+WARNING_COUNT = 1
+
 
 class MujocoBatchEngine:
     """N Go2 simulations in one multi-threaded MuJoCo batch."""
@@ -67,7 +71,7 @@ class MujocoBatchEngine:
         q[:, 0:3], q[:, 3:7], q[:, self._jq] = state.base_pos, state.base_quat, state.joint_pos
         v[:, 0:3], v[:, 3:6], v[:, self._jv] = state.base_lin_vel, state.base_ang_vel, state.joint_vel
         self.batch.reset(ids, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
-        self._warnings[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
+        self._warnings[ids] = self.batch.warning[ids, :, WARNING_COUNT].sum(axis=1)
         self._qpos[ids] = q
         self._qvel[ids] = v
         self._targets[ids] = state.joint_pos
@@ -97,15 +101,20 @@ class MujocoBatchEngine:
         cs = sd[:, :, ix.contact]  # (N, S, 4, 4): found, fx, fy, fz
         # MuJoCo resets a simulation whose state blows up and counts a warning: a rising
         # warning count, a failed call or a non-finite state all mean divergence.
-        warnings = self.batch.warning[:, :, 0].sum(axis=1)
+        warnings = self.batch.warning[:, :, WARNING_COUNT].sum(axis=1)
         diverged = ((warnings > self._warnings) | (np.asarray(self.batch.status) != 0)
                     | ~np.isfinite(self._qpos).all(axis=1) | ~np.isfinite(self._qvel).all(axis=1))
         self._warnings = warnings
+        foot_pos = sd[:, :, ix.foot_pos]
+        force = cs[..., 1:]  # net contact force on the foot, world axes
+        normal = None if self.heightmap.flat else self.heightmap.normal(foot_pos[..., :2])
         return Substeps(
             contact=cs[..., 0] > 0,
-            contact_force=np.sqrt(np.einsum("nski,nski->nsk", cs[..., 1:], cs[..., 1:])),
+            contact_force=np.sqrt(np.einsum("nski,nski->nsk", force, force)),
+            normal_force=np.abs(force[..., 2] if normal is None else np.einsum("nski,nski->nsk", force, normal)),
+            ground_normal=normal,
             foot_vel=sd[:, :, ix.foot_vel],
-            foot_pos=sd[:, :, ix.foot_pos],
+            foot_pos=foot_pos,
             body_touch=(sd[:, :, ix.touch] > 0).any(axis=1),
             diverged=diverged,
         )

@@ -105,12 +105,27 @@ class HeightMap:
         """Heights under xy (..., 2): bilinear in the field, 0 on flat ground."""
         if self.flat:
             return np.zeros(xy.shape[:-1])
+        c, r, fu, fv = self._cell(xy)
+        h = self.h
+        return ((1 - fu) * (1 - fv) * h[r, c] + fu * (1 - fv) * h[r, c + 1]
+                + (1 - fu) * fv * h[r + 1, c] + fu * fv * h[r + 1, c + 1])
+
+    def normal(self, xy: np.ndarray) -> np.ndarray:
+        """Unit ground normals (..., 3) under xy (..., 2): of the bilinear surface, z on flat ground."""
+        if self.flat:
+            return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (*xy.shape[:-1], 3))
+        c, r, fu, fv = self._cell(xy)
+        h = self.h
+        dx = ((1 - fv) * (h[r, c + 1] - h[r, c]) + fv * (h[r + 1, c + 1] - h[r + 1, c])) / self.cell
+        dy = ((1 - fu) * (h[r + 1, c] - h[r, c]) + fu * (h[r + 1, c + 1] - h[r, c + 1])) / self.cell
+        n = np.stack([-dx, -dy, np.ones_like(dx)], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def _cell(self, xy: np.ndarray):
+        """Column, row and fractional position of xy (..., 2) in the field's grid."""
         n = self.h.shape[0] - 1
         # MuJoCo heightfield rows run along y, columns along x.
         u = np.clip((xy[..., 0] + self.half) / self.cell, 0, n - 1e-9)
         v = np.clip((xy[..., 1] + self.half) / self.cell, 0, n - 1e-9)
         c, r = np.floor(u).astype(int), np.floor(v).astype(int)
-        fu, fv = u - c, v - r
-        h = self.h
-        return ((1 - fu) * (1 - fv) * h[r, c] + fu * (1 - fv) * h[r, c + 1]
-                + (1 - fu) * fv * h[r + 1, c] + fu * fv * h[r + 1, c + 1])
+        return c, r, u - c, v - r

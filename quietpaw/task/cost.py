@@ -1,80 +1,225 @@
-"""The noise cost of the paper, Eq. (1), in the monotone form QuietPaw uses (SPEC Sec. 2).
+"""The noise cost of the paper, Eq. (1), in the forms QuietPaw offers (SPEC Sec. 2, "Noise cost, revised").
 
-Per physics substep, per foot i with contact force magnitude F_i (N), contact flag
-contact_i and impact speed v_i (m/s, the foot's speed just before a touchdown, 0 on every
-other substep):
+`acoustic` (the default) measures what a floor radiates. Per physics substep k and foot i:
 
-    c = (1/4) sum_i [ l1 * exp(min(F_i - Fmax, 0) / sF) * contact_i
-                    + l2 * (1 - exp(-v_i^2 / sv)) ]                         in [0, 1]
+    u_ik   = max(0, -n . v)  of the substep before a touchdown, 0 on every other substep
+             (normal approach speed; n the ground normal under the foot, z on flat ground)
+    D_ik   = (F_ik - F_s)+   normal contact force above the static stance share F_s = m g / 2
+             (m the environment's actual mass, payload included)
+    w_ik   = |v - (n . v) n| tangential (sliding) speed of a foot in contact, 0 in the air
 
-It rises with force and with impact speed, as the paper's text and Fig. 6 describe. Eq. (1)
-as printed, l1 exp((Fmax - F)/sF) + l2 exp(-v^2/sv), falls as they grow; it is kept as
-`form="literal"`, divided by its value at F = v = 0 so that it also lies in [0, 1].
-The per-step cost is the mean over the policy step's substeps, and the normalized episode
-cost (what epsilon is compared with) is the mean of the per-step costs over the episode.
+    e_ik = l2 u_ik^2 / sv  +  l1 (D_ik / sF)^2 dt / T_F  +  l3 (w_ik^2 / sv) (dt / T_S) contact_ik
+
+with the paper's l1 = l2 = 0.5, sv = 0.5 m^2/s^2, sF = 50 N. T_F = 0.1 s: a 50 N excess held
+for 0.1 s costs as much as one touchdown at u^2 = sv. T_S = 0.1 s and l3 = 0.5: sliding at
+w^2 = sv for 0.1 s costs as much as that touchdown, so a shuffle costs more than a soft trot
+(measured in docs/environment.md). The step energy E_t = sum of e_ik over the policy step's
+substeps and feet: additive, zero when standing still, never saturating.
+
+Normalization (SPEC Sec. 2): the episode's normalized cost is a level in dB below a loud
+reference energy E_ref, spread over the knob's span dL:
+
+    c_hat = clip(1 + (10 / dL) log10(E_bar / E_ref), 0, 1)        E_bar: episode mean of E_t
+
+so epsilon is linear in dB, and c_hat <= eps  <=>  E_bar <= d(eps) = E_ref 10^(-dL (1 - eps) / 10).
+The learner's per-step cost is c_t = E_t / E_ref (additive, so GAE applies) with threshold
+d(eps) / E_ref; the PID error is taken in the normalized (dB) units (`CostConfig.level`).
+
+`monotone` (the first implementation) and `literal` (Eq. (1) as printed, which falls as force
+and impact speed grow) stay selectable: c_t is the mean over substeps of
+
+    monotone: (1/4) sum_i [ l1 exp(min(F_i - Fmax, 0) / sF) contact_i + l2 (1 - exp(-v_i^2 / sv)) ]
+    literal:  (1/4) sum_i [ l1 exp((Fmax - F_i) / sF) + l2 exp(-v_i^2 / sv) ] / (l1 exp(Fmax / sF) + l2)
+
+with v_i the full foot speed before a touchdown and F_i the contact force magnitude; for them
+c_hat is the episode mean of c_t itself and d(eps) = eps.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from quietpaw.config import ConfigError
 
-COST_FORMS = ("monotone", "literal")
+COST_FORMS = ("acoustic", "monotone", "literal")
+GRAVITY = 9.81  # m/s^2, for the static stance share F_s = m g / 2
+LEVEL_FLOOR = -1.0  # lowest unclipped level the PID sees (a silent step would be -inf)
 
 
 @dataclass
 class CostConfig:
-    """Constants of Eq. (1).
+    """Constants of the noise cost (SPEC Sec. 2). Every one is written into policy.json.
 
-    form: "monotone" (default, rises with force and impact speed) or "literal" (as printed).
-    l1, l2: weights of the force and impact-speed terms (paper: 0.5 each).
+    form: "acoustic" (default), "monotone" or "literal" (see the module docstring).
+    l1, l2, l3: weights of the force, impact-speed and sliding terms (paper: l1 = l2 = 0.5).
     sigma_force: sF (N) (paper: 50).  sigma_vel: sv (m^2/s^2) (paper: 0.5).
-    f_max: Fmax (N), not given by the paper. 150 N, twice the load of a stance foot in a
-        trot (half the Go2's 149 N weight): the static load costs little (0.05 standing),
-        impact peaks of 200-400 N cost most; measured numbers in docs/environment.md.
+    force_time_s: T_F (s), acoustic only: a 50 N excess held this long costs as much as one
+        touchdown at u^2 = sv.  slide_time_s: T_S (s), acoustic only, the same for sliding.
+    e_ref: E_ref, acoustic only: mean step energy E_t of the loud reference (the first CNCP
+        policy at epsilon 1 and 2.25 m/s on scene_mjx; `quietpaw calibrate-cost`, docs/environment.md).
+    delta_l_db: dL (dB), acoustic only: the knob's span; epsilon 0 asks for dL below E_ref.
+    f_max: Fmax (N), monotone and literal only: 150 N, twice a trotting stance foot's load.
     """
 
-    form: str = "monotone"
+    form: str = "acoustic"
     l1: float = 0.5
     l2: float = 0.5
+    l3: float = 0.5
     sigma_force: float = 50.0
     sigma_vel: float = 0.5
+    force_time_s: float = 0.1
+    slide_time_s: float = 0.1
+    e_ref: float = 2.2
+    delta_l_db: float = 20.0
     f_max: float = 150.0
 
     def __post_init__(self) -> None:
         if self.form not in COST_FORMS:
             raise ConfigError(f"cost.form: unknown form {self.form!r}; expected one of {list(COST_FORMS)}")
-        if self.sigma_force <= 0 or self.sigma_vel <= 0:
-            raise ConfigError(
-                f"cost: sigma_force and sigma_vel must be > 0, got {self.sigma_force}, {self.sigma_vel}"
-            )
-        if self.l1 < 0 or self.l2 < 0 or self.l1 + self.l2 > 1 + 1e-9:
-            raise ConfigError(f"cost: need l1, l2 >= 0 and l1 + l2 <= 1, got l1={self.l1}, l2={self.l2}")
+        for name in ("sigma_force", "sigma_vel", "force_time_s", "slide_time_s", "e_ref", "delta_l_db", "f_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
+                                                                                     and value > 0):
+                raise ConfigError(f"cost.{name} = {value!r}: expected a positive finite number")
+        for name in ("l1", "l2", "l3"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
+                                                                                     and value >= 0):
+                raise ConfigError(f"cost.{name} = {value!r}: expected a finite number >= 0")
+        if self.form != "acoustic" and self.l1 + self.l2 > 1 + 1e-9:
+            raise ConfigError(f"cost: form {self.form} needs l1 + l2 <= 1, got l1={self.l1}, l2={self.l2}")
+
+    # -- normalization (SPEC Sec. 2) ----------------------------------------------------
+    @property
+    def db_linear(self) -> bool:
+        """True when the normalized cost is a dB level (acoustic), False when it is the mean c_t."""
+        return self.form == "acoustic"
+
+    def level(self, mean_cost):
+        """Unclipped normalized level of a mean per-step cost (float or array): for acoustic
+        1 + (10/dL) log10(mean c_t), floored at LEVEL_FLOOR; else the mean itself."""
+        mean_cost = np.asarray(mean_cost, dtype=np.float64)
+        if not self.db_linear:
+            return mean_cost
+        with np.errstate(divide="ignore"):
+            return np.maximum(1.0 + self.db_re_ref(mean_cost) / self.delta_l_db, LEVEL_FLOOR)
+
+    def normalized(self, mean_cost):
+        """c_hat in [0, 1] of a mean per-step cost (the quantity compared with epsilon)."""
+        return np.clip(self.level(mean_cost), 0.0, 1.0)
+
+    def db_re_ref(self, mean_cost):
+        """Level in dB relative to E_ref, 10 log10(E_bar / E_ref) (acoustic; NaN for the other forms)."""
+        mean_cost = np.asarray(mean_cost, dtype=np.float64)
+        if not self.db_linear:
+            return np.full(mean_cost.shape, np.nan)
+        with np.errstate(divide="ignore"):
+            return 10.0 * np.log10(np.maximum(mean_cost, 0.0))
+
+    def threshold(self, epsilon):
+        """d(eps) / E_ref: the mean per-step cost that c_hat <= eps allows (eps itself for the other forms)."""
+        epsilon = np.asarray(epsilon, dtype=np.float64)
+        if not self.db_linear:
+            return epsilon
+        return 10.0 ** (-self.delta_l_db * (1.0 - epsilon) / 10.0)
 
 
-def impact_speed(contact: np.ndarray, foot_vel: np.ndarray, prev_contact: np.ndarray,
-                 prev_foot_vel: np.ndarray) -> np.ndarray:
-    """Impact speed per substep and foot (N, S, 4): |v| of the substep before a touchdown.
+def acoustic_measure(cfg: CostConfig) -> CostConfig:
+    """`cfg` if it is acoustic, else the default acoustic cost: what evaluation and the demo measure
+    noise with when a policy was trained on another form."""
+    return cfg if cfg.form == "acoustic" else CostConfig()
 
-    contact (N, S, 4) bool and foot_vel (N, S, 4, 3) of this policy step; prev_contact
-    (N, 4) and prev_foot_vel (N, 4, 3) of the last substep before it.
+
+@dataclass
+class FootEvents:
+    """What the acoustic cost and the simulated microphone see per substep and foot, (..., S, 4).
+
+    normal_speed: u, normal approach speed in the substep before a touchdown, 0 elsewhere (m/s).
+    touchdown_tangential: tangential foot speed in that same substep, 0 elsewhere (m/s).
+    slide_speed: tangential speed of a foot in contact, 0 in the air (m/s).
+    force_excess: (F_n - F_s)+, normal force above the static stance share (N).
+    impact_speed: full foot speed before a touchdown, 0 elsewhere (m/s), for monotone and literal.
+    touchdown: bool, the foot touched down on this substep.
     """
+
+    normal_speed: np.ndarray
+    touchdown_tangential: np.ndarray
+    slide_speed: np.ndarray
+    force_excess: np.ndarray
+    impact_speed: np.ndarray
+    touchdown: np.ndarray
+
+    def __getitem__(self, ids) -> FootEvents:
+        """The events of environments `ids` (an index into the first axis)."""
+        return FootEvents(*(getattr(self, f.name)[ids] for f in fields(self)))
+
+
+def foot_events(contact: np.ndarray, foot_vel: np.ndarray, normal_force: np.ndarray, prev_contact: np.ndarray,
+                prev_foot_vel: np.ndarray, mass, ground_normal: np.ndarray | None = None) -> FootEvents:
+    """Per-substep foot events of one policy step.
+
+    contact (N, S, 4) bool, foot_vel (N, S, 4, 3) world m/s and normal_force (N, S, 4) N of
+    this policy step; prev_contact (N, 4) and prev_foot_vel (N, 4, 3) of the substep before
+    it; mass (N,) or a number, kg (payload included); ground_normal (N, S, 4, 3) unit
+    normals under the feet, None for flat ground (z).
+    """
+    n = np.array([0.0, 0.0, 1.0]) if ground_normal is None else ground_normal
     before = np.concatenate([prev_contact[:, None], contact[:, :-1]], axis=1)
     vel_before = np.concatenate([prev_foot_vel[:, None], foot_vel[:, :-1]], axis=1)
     touchdown = contact & ~before
-    return np.where(touchdown, np.linalg.norm(vel_before, axis=-1), 0.0)
+    # approach speed along the normal of the ground the foot lands on (this substep's normal)
+    vn_before = np.sum(vel_before * n, axis=-1)
+    vt_before = np.linalg.norm(vel_before - vn_before[..., None] * n, axis=-1)
+    vn = np.sum(foot_vel * n, axis=-1)
+    vt = np.linalg.norm(foot_vel - vn[..., None] * n, axis=-1)
+    stance_share = np.asarray(mass, dtype=np.float64) * GRAVITY / 2.0
+    if stance_share.ndim:
+        stance_share = stance_share[:, None, None]
+    return FootEvents(
+        normal_speed=np.where(touchdown, np.maximum(-vn_before, 0.0), 0.0),
+        touchdown_tangential=np.where(touchdown, vt_before, 0.0),
+        slide_speed=np.where(contact, vt, 0.0),
+        force_excess=np.maximum(np.where(contact, normal_force, 0.0) - stance_share, 0.0),
+        impact_speed=np.where(touchdown, np.linalg.norm(vel_before, axis=-1), 0.0),
+        touchdown=touchdown,
+    )
+
+
+def substep_energy(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, dt: float) -> np.ndarray:
+    """e_ik of the acoustic form, (N, S, 4); see the module docstring."""
+    impact = cfg.l2 * np.square(ev.normal_speed) / cfg.sigma_vel
+    force = cfg.l1 * np.square(ev.force_excess / cfg.sigma_force) * (dt / cfg.force_time_s)
+    slide = cfg.l3 * (np.square(ev.slide_speed) / cfg.sigma_vel) * (dt / cfg.slide_time_s) * contact
+    return impact + force + slide
 
 
 def substep_cost(cfg: CostConfig, force: np.ndarray, contact: np.ndarray, v_impact: np.ndarray) -> np.ndarray:
-    """Eq. (1) per substep, (...) from per-foot arrays (..., 4); in [0, 1]."""
+    """The monotone or literal Eq. (1) per substep, (...) from per-foot arrays (..., 4); in [0, 1]."""
     if cfg.form == "monotone":
         force_term = cfg.l1 * np.exp(np.minimum(force - cfg.f_max, 0.0) / cfg.sigma_force) * contact
         speed_term = cfg.l2 * (1.0 - np.exp(-np.square(v_impact) / cfg.sigma_vel))
         return (force_term + speed_term).mean(axis=-1)
-    # literal: as printed, normalized by its largest value (F = 0, v = 0)
-    top = cfg.l1 * np.exp(cfg.f_max / cfg.sigma_force) + cfg.l2
-    raw = cfg.l1 * np.exp((cfg.f_max - force) / cfg.sigma_force) + cfg.l2 * np.exp(-np.square(v_impact) / cfg.sigma_vel)
-    return (raw / top).mean(axis=-1)
+    if cfg.form == "literal":  # as printed, normalized by its largest value (F = 0, v = 0)
+        top = cfg.l1 * np.exp(cfg.f_max / cfg.sigma_force) + cfg.l2
+        raw = (cfg.l1 * np.exp((cfg.f_max - force) / cfg.sigma_force)
+               + cfg.l2 * np.exp(-np.square(v_impact) / cfg.sigma_vel))
+        return (raw / top).mean(axis=-1)
+    raise ConfigError(f"substep_cost: form {cfg.form!r} has no per-substep [0, 1] cost; use step_cost")
+
+
+def step_cost(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, force: np.ndarray, dt: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The learner's per-step cost c_t (N,) and its per-substep parts (N, S).
+
+    acoustic: c_t = E_t / E_ref, the parts e_k / E_ref (summed over feet); monotone and
+    literal: c_t = mean over substeps of Eq. (1), the parts its per-substep values.
+    force (N, S, 4) is the contact force magnitude (monotone, literal).
+    """
+    if cfg.form == "acoustic":
+        parts = substep_energy(cfg, ev, contact, dt).sum(axis=-1) / cfg.e_ref
+        return parts.sum(axis=1), parts
+    parts = substep_cost(cfg, force, contact, ev.impact_speed)
+    return parts.mean(axis=1), parts

@@ -113,8 +113,8 @@ class Go2Env:
             self.friction, self.payload = static["friction"], static["payload"]
             engine.randomize(np.arange(N), static)
         self.last_substeps: Substeps | None = None
-        self.last_impact_speed: np.ndarray | None = None  # (N, S, 4) m/s, for logging and audio
-        self.last_substep_cost: np.ndarray | None = None  # (N, S)
+        self.last_events: cost_mod.FootEvents | None = None  # (N, S, 4) foot events, for logging and audio
+        self.last_substep_cost: np.ndarray | None = None  # (N, S) per-substep parts of the cost
         self.last_state: State | None = None  # state after the last step, before its resets
 
     # -- public API --------------------------------------------------------------------
@@ -143,7 +143,9 @@ class Go2Env:
         a = np.asarray(actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else actions, dtype=np.float64)
         if a.shape != (self.num_envs, 12):
             raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {a.shape}")
-        a = np.clip(np.nan_to_num(a), -cfg.clip_actions, cfg.clip_actions)
+        finite = np.isfinite(a)
+        nan_actions = int((~finite).any(axis=1).sum())  # environments given a NaN or infinite action: zeroed
+        a = np.clip(np.where(finite, a, 0.0), -cfg.clip_actions, cfg.clip_actions)
         self.last_last_actions, self.last_actions, self.actions = self.last_actions, self.actions, a
         targets = self.default_joint_pos + self.action_scale * a
 
@@ -152,15 +154,16 @@ class Go2Env:
         diverged = sub.diverged
         if diverged.any():  # keep NaNs out of every statistic; these envs are reset below
             st = _sanitize(st, diverged)
-            for arr in (sub.contact_force, sub.foot_vel, sub.foot_pos):
+            for arr in (sub.contact_force, sub.normal_force, sub.foot_vel, sub.foot_pos):
                 arr[diverged] = 0.0
 
-        # -- noise cost, Eq. (1), from every substep ---------------------------------
-        v_imp = cost_mod.impact_speed(sub.contact, sub.foot_vel, self.prev_contact, self.prev_foot_vel)
-        substep_cost = cost_mod.substep_cost(cfg.cost, sub.contact_force, sub.contact, v_imp)
-        cost = substep_cost.mean(axis=1)
+        # -- noise cost (SPEC Sec. 2) from every substep -----------------------------
+        events = cost_mod.foot_events(sub.contact, sub.foot_vel, sub.normal_force, self.prev_contact,
+                                      self.prev_foot_vel, self.engine.mass + self.payload, sub.ground_normal)
+        cost, substep_cost = cost_mod.step_cost(cfg.cost, events, sub.contact, sub.contact_force,
+                                                self.engine.physics_dt)
         self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
-        self.last_substeps, self.last_impact_speed, self.last_substep_cost = sub, v_imp, substep_cost
+        self.last_substeps, self.last_events, self.last_substep_cost = sub, events, substep_cost
         self.last_state = st
 
         # -- gait clock --------------------------------------------------------------
@@ -207,13 +210,13 @@ class Go2Env:
         for n in self.reward_names:
             self._ep_terms[n] += scaled[n]
         info = {"tracking_error": torch.from_numpy(tracking.astype(np.float32)),
-                "diverged": int(diverged.sum()), "episode": {}}
-        episode_cost = np.full(self.num_envs, np.nan)
+                "diverged": int(diverged.sum()), "nan_actions": nan_actions, "episode": {}}
+        episode_mean_cost = np.full(self.num_envs, np.nan)  # mean c_t of the episodes that ended
         ids = np.flatnonzero(done)
         if ids.size:
             steps = self.episode_steps[ids]
-            episode_cost[ids] = self._ep_cost[ids] / steps
-            ep = {"cost": float(episode_cost[ids].mean()),
+            episode_mean_cost[ids] = self._ep_cost[ids] / steps
+            ep = {"cost": float(cfg.cost.normalized(episode_mean_cost[ids]).mean()),
                   "return": float(self._ep_reward[ids].mean()),
                   "tracking_error": float((self._ep_tracking[ids] / steps).mean()),
                   "length_s": float((steps * self.dt).mean()),
@@ -227,7 +230,9 @@ class Go2Env:
             info["episode"] = ep
             self.diverged_total += int(diverged.sum())
             self._reset_envs(ids)
-        info["episode_cost"] = torch.from_numpy(episode_cost.astype(np.float32))
+        # c_hat, the normalized episode cost epsilon is compared with, and the mean c_t it comes from
+        info["episode_cost"] = torch.from_numpy(cfg.cost.normalized(episode_mean_cost).astype(np.float32))
+        info["episode_mean_cost"] = torch.from_numpy(episode_mean_cost)
         info["fell"] = torch.from_numpy(fell & ~time_out)
 
         # -- commands and pushes ------------------------------------------------------
