@@ -6,7 +6,7 @@ model, the normalized noise cost (SPEC Sec. 2), the peak foot contact force (lar
 substep) and the mean of the top 10 % of in-contact substep forces, with the relative
 difference to the full model. Deterministic: no randomization, no noise.
 
-    python benchmarks/fidelity.py [--json] [--f-max 150] [--solver 2,5 4,8] [--speed]
+    python benchmarks/fidelity.py [--json] [--cost-form acoustic] [--solver 2,5 4,8] [--speed]
 """
 
 from __future__ import annotations
@@ -18,29 +18,19 @@ import time
 import numpy as np
 import torch
 
+from quietpaw.evaluate.calibrate import trot_actions
 from quietpaw.sim.go2 import SimConfig
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.cost import COST_FORMS, CostConfig
 from quietpaw.task.env import Go2Env
 
 SECONDS = 4.0
 
 
-def trot_actions(t: np.ndarray, amplitude: float, freq: float = 2.0) -> np.ndarray:
-    """Diagonal-pair trot as actions (steps, 12): thighs and calves swing in antiphase."""
-    a = np.zeros((t.size, 12))
-    phase = 2 * np.pi * freq * t
-    for leg, sign in ((0, 1), (1, -1), (2, -1), (3, 1)):  # FL, RR together; FR, RL together
-        swing = sign * np.sin(phase)
-        lift = np.maximum(swing, 0.0)
-        a[:, 3 * leg + 1] = amplitude * (0.5 * swing - lift)  # thigh
-        a[:, 3 * leg + 2] = amplitude * 2.0 * lift  # calf folds while the foot is in the air
-    return a
-
-
-def replay(sim: SimConfig, actions: np.ndarray, init_height: float, f_max: float) -> dict:
+def replay(sim: SimConfig, actions: np.ndarray, init_height: float, form: str) -> dict:
     cfg = EnvConfig(sim=sim).evaluation()
     cfg.init_height = init_height
-    cfg.cost.f_max = f_max
+    cfg.cost = CostConfig(form=form)
     env = Go2Env(cfg, 1, seed=0, num_threads=1)
     env.reset()
     env.fix_commands(0.0)
@@ -50,7 +40,7 @@ def replay(sim: SimConfig, actions: np.ndarray, init_height: float, f_max: float
         costs.append(float(s.cost[0]))
         forces.append(env.last_substeps.contact_force[0][env.last_substeps.contact[0]])
     f = np.sort(np.concatenate(forces))
-    return {"cost": float(np.mean(costs)), "peak_force": float(f[-1]),
+    return {"cost": float(cfg.cost.normalized(np.mean(costs))), "peak_force": float(f[-1]),
             "top10_force": float(f[-max(1, f.size // 10):].mean())}
 
 
@@ -76,7 +66,7 @@ def speed(sim: SimConfig, num_envs: int = 1024, steps: int = 60) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--f-max", type=float, default=EnvConfig().cost.f_max)
+    ap.add_argument("--cost-form", choices=COST_FORMS, default=CostConfig().form)
     ap.add_argument("--solver", type=lambda v: tuple(int(x) for x in v.split(",")), nargs="*",
                     default=[(1, 5), (2, 5), (4, 8)], metavar="ITER,LS",
                     help="extra scene_mjx solver settings (iterations,ls_iterations) to compare")
@@ -95,9 +85,9 @@ def main() -> None:
         models[f"mjx_it{it}_ls{ls}"] = SimConfig(scene="mjx", solver_iterations=it, ls_iterations=ls)
     rows = []
     for seq, (acts, h) in sequences.items():
-        ref = replay(models["full"], acts, h, args.f_max)
+        ref = replay(models["full"], acts, h, args.cost_form)
         for name, sim in models.items():
-            r = ref if name == "full" else replay(sim, acts, h, args.f_max)
+            r = ref if name == "full" else replay(sim, acts, h, args.cost_form)
             rows.append({"sequence": seq, "model": name, **r,
                          "cost_rel_diff": r["cost"] / ref["cost"] - 1,
                          "peak_force_rel_diff": r["peak_force"] / ref["peak_force"] - 1,

@@ -223,3 +223,36 @@ def test_the_pid_error_is_in_normalized_db_units():
     pid.update(torch.from_numpy(cfg.threshold(eps.double().numpy()) * 10 ** 0.6).float())
     np.testing.assert_allclose(pid.integral.numpy(), 0.3, atol=1e-5)
     np.testing.assert_allclose(pid.violation().numpy(), 0.3, atol=1e-5)
+
+
+def test_calibrate_cost_measures_a_reference_energy_and_states_it_in_db(capsys):
+    import json
+
+    from quietpaw.cli import main
+    from quietpaw.evaluate.calibrate import measure_trot
+
+    ref = measure_trot(seconds=2.0, settle_s=1.0)
+    assert ref.energy > 0 and ref.name == "trot"
+    assert main(["calibrate-cost", "trot", "--duration", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["e_ref"] > 0 and out["delta_l_db"] == CFG.delta_l_db
+    assert out["configured_db"] == pytest.approx(10 * math.log10(out["e_ref"] / CFG.e_ref))
+    assert main(["calibrate-cost", "trot", "--delta-l", "-3"]) == 2
+    assert "cost.delta_l_db = -3.0" in capsys.readouterr().err
+
+
+def test_rough_ground_normals_are_the_slope_of_the_height_field():
+    from quietpaw.sim.terrain import HeightMap, TerrainConfig
+
+    hm = HeightMap("rough", TerrainConfig())
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-10, 10, (200, 2))
+    h = 1e-5
+    dx = (hm(xy + [h, 0]) - hm(xy - [h, 0])) / (2 * h)
+    dy = (hm(xy + [0, h]) - hm(xy - [0, h])) / (2 * h)
+    expected = np.stack([-dx, -dy, np.ones_like(dx)], -1)
+    expected /= np.linalg.norm(expected, axis=-1, keepdims=True)
+    normals = hm.normal(xy)
+    assert np.abs(normals[:, :2]).max() > 0.05  # the field is not flat
+    np.testing.assert_allclose(normals, expected, atol=1e-4)
+    np.testing.assert_array_equal(HeightMap("flat", TerrainConfig()).normal(xy)[:, 2], 1.0)

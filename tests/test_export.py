@@ -11,8 +11,9 @@ import pytest
 import torch
 
 from quietpaw.cli import main
-from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured, load_exported,
-                                     projected_gravity)
+from quietpaw.deploy import export as export_mod
+from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured, go2_joint_limits,
+                                     load_exported, projected_gravity)
 from quietpaw.deploy.export import export_policy, export_run, random_observations
 from quietpaw.learn.config import NetworkConfig, make_train_config
 from quietpaw.learn.policy import load_policy
@@ -145,3 +146,38 @@ def test_cli_export_writes_both_files_and_rejects_a_missing_checkpoint(runs, tmp
     assert (tmp_path / "x" / "policy.onnx").is_file() and (tmp_path / "x" / "policy.json").is_file()
     assert main(["export", str(runs["cncp"]), "--checkpoint", "nope.pt", "--out", str(tmp_path / "y")]) == 2
     assert "checkpoint nope.pt does not exist" in capsys.readouterr().err
+
+
+def test_a_refused_export_leaves_the_previous_export_intact(runs, tmp_path, monkeypatch):
+    """Before, the files were written into OUT and checked there: a refused export had already replaced
+    a good one. Now they are staged next to OUT and moved in only once verified; other files stay."""
+    out = tmp_path / "exported"
+    export_run(runs["cncp"], out, checkpoint="last")
+    (out / "README.md").write_text("kept\n")
+    before = {name: (out / name).read_bytes() for name in ("policy.onnx", "policy.json", "README.md")}
+    monkeypatch.setattr(export_mod, "EXPORT_TOLERANCE", -1.0)  # every comparison now fails verification
+    with pytest.raises(ContractError, match="not trustworthy and was not written"):
+        export_run(runs["rc"], out, checkpoint="last")
+    assert {name: (out / name).read_bytes() for name in before} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exported"]  # no staging directory left behind
+    monkeypatch.undo()
+    export_run(runs["rc"], out, checkpoint="last")  # a good export replaces it
+    assert (out / "policy.json").read_bytes() != before["policy.json"] and (out / "README.md").read_text() == "kept\n"
+
+
+def test_export_never_writes_joint_limits_wider_than_the_robots(runs, tmp_path):
+    """scene_mjx lets the rear thighs reach -1.5708 rad; the Go2 (and the full model) stops at -0.5236."""
+    export_run(runs["ppo"], tmp_path)
+    limits = np.array(json.loads((tmp_path / "policy.json").read_text())["joint_limits"])
+    robot = go2_joint_limits()
+    assert (limits[:, 0] >= robot[:, 0]).all() and (limits[:, 1] <= robot[:, 1]).all()
+    assert limits[go2.JOINT_NAMES.index("RL_thigh_joint")].tolist() == [-0.5236, 3.4907]
+
+
+def test_cli_export_refuses_an_output_that_is_a_file_before_exporting(runs, tmp_path, capsys):
+    target = tmp_path / "taken"
+    target.write_text("not a directory\n")
+    assert main(["export", str(runs["cncp"]), "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"quietpaw export: error: export directory {target} is an existing file; expected a directory\n"
+    assert target.read_text() == "not a directory\n"

@@ -1,19 +1,18 @@
-"""Reliability (issue 13): divergence is always caught, NaN actions are counted, a run directory has one
-writer and survives crashes, files keep the user's umask, and bad command-line input gets one clear line."""
+"""Reliability (issue 13): divergence is always caught, NaN actions are counted, and bad command-line input
+gets one clear line, checked before any work. (The run directory's lock, restart and umask are tested in
+test_runner.py, the deploy checks in test_deploy.py, the kept export in test_export.py.)"""
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from quietpaw.cli import main
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
-REPO = Path(__file__).resolve().parents[1]
+from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 
 @pytest.fixture(scope="module")
@@ -56,3 +55,89 @@ def test_nan_actions_are_zeroed_and_counted(env):
     assert (np.delete(env.actions[0], 3) == 0.5).all() and (env.actions[1] == 0.5).all()
     assert torch.isfinite(s.obs).all()
     assert env.step(torch.zeros(env.num_envs, 12)).info["nan_actions"] == 0
+
+
+# -- one clear line for every bad input -------------------------------------------------------------
+
+def one_line_error(capsys, argv, *fragments) -> str:
+    """Run the CLI in this process: exit 2, one line on stderr beginning `quietpaw CMD: error:`, holding
+    every fragment, and no traceback (argparse's own errors exit through SystemExit)."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith(f"quietpaw {argv[0]}: error: ") and err.count("\n") == 1, err
+    for fragment in fragments:
+        assert fragment in err, err
+    return err
+
+
+def test_output_paths_are_checked_before_any_work(capsys, tmp_path):
+    """--csv naming a directory was refused only after the simulation (losing it), a read-only or
+    file-blocked --out raised tracebacks. The policy path here does not exist: the output error coming
+    first shows the paths are checked before anything is loaded or run."""
+    (tmp_path / "a-file").write_text("x")
+    one_line_error(capsys, ["sim2sim", "nowhere", "--csv", str(tmp_path)], f"--csv {tmp_path} is a directory")
+    one_line_error(capsys, ["sim2sim", "nowhere", "--compare", "--report", str(tmp_path)], "--report")
+    one_line_error(capsys, ["eval", "nowhere", "--out", str(tmp_path / "a-file")], "is an existing file")
+    one_line_error(capsys, ["demo", "--policy", "nowhere", "--out", str(tmp_path / "a-file")], "existing file")
+    one_line_error(capsys, ["report", "nowhere", "--out", str(tmp_path / "a-file" / "sub")],
+                   f"{tmp_path / 'a-file'} is a file, not a directory")
+    one_line_error(capsys, ["curves", "nowhere", "--out", str(tmp_path)], "expected an image file name")
+    one_line_error(capsys, ["train", "--method", "ppo", "--run-dir", str(tmp_path / "a-file")], "existing file")
+    one_line_error(capsys, ["deploy", "nowhere", "--log", str(tmp_path)], "--log")
+    one_line_error(capsys, ["audio", "nowhere.wav", "--plot", str(tmp_path)], "--plot")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only (0555) folders anyway")
+def test_a_read_only_output_folder_is_one_line(capsys, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    one_line_error(capsys, ["sim2sim", "nowhere", "--csv", str(locked / "x.csv")], "cannot write in")
+    one_line_error(capsys, ["train", "--method", "ppo", "--run-dir", str(locked / "run")], "cannot write in")
+
+
+def test_unclear_and_traceback_cases_of_the_issue_are_one_clear_line(capsys, tmp_path):
+    """Each of these printed a traceback or an unclear message (issue 13) and now names the value."""
+    random_pt = tmp_path / "random.pt"
+    random_pt.write_bytes(np.random.default_rng(0).bytes(2048))
+    err = one_line_error(capsys, ["export", str(tmp_path), "--checkpoint", str(random_pt), "--out",
+                                  str(tmp_path / "x")], "not a PyTorch checkpoint file")
+    assert "weights_only" not in err  # torch's unsafe advice
+    text_npz = tmp_path / "log.npz"
+    text_npz.write_text("t,force\n0,1\n")
+    one_line_error(capsys, ["audio", str(text_npz)], "is not a .npz archive")
+    one_line_error(capsys, ["audio", str(tmp_path)], "is a directory; expected a WAV/FLAC file")
+    one_line_error(capsys, ["train", "--method", "cncp", "--num-envs", "1000000000", "--run-dir",
+                            str(tmp_path / "r")], "num_envs = 1000000000", "GB of memory")
+    assert not (tmp_path / "r").exists()
+    one_line_error(capsys, ["train", "--method", "walk"], "invalid choice: 'walk'", "(see quietpaw train --help)")
+
+
+def test_deploy_options_name_themselves_before_anything_is_loaded(capsys):
+    """`--max-vx -1` named vx, `--stand-down -5` was refused only after StandDown was sent, and
+    `--vx 50 --max-vx 100` was accepted; all are now refused while building the configuration."""
+    one_line_error(capsys, ["deploy", "nowhere", "--max-vx", "-1"], "max_vx = -1.0: expected a limit in (0, 2.25]")
+    one_line_error(capsys, ["deploy", "nowhere", "--vx", "50", "--max-vx", "100"], "max_vx = 100.0")
+    one_line_error(capsys, ["deploy", "nowhere", "--stand-down", "-5"], "stand_down_s = -5.0")
+    one_line_error(capsys, ["deploy", "nowhere", "--ramp", "nan"], "safety.ramp_s = nan")
+
+
+def test_the_robot_model_unavailable_offline_names_menagerie_root(capsys, tmp_path, monkeypatch):
+    """Was a 95-line download traceback that never mentioned MENAGERIE_ROOT. No local copy, an empty cache
+    and a download source that does not exist (so the test needs no network and fails at once)."""
+    monkeypatch.delenv("MENAGERIE_ROOT", raising=False)
+    monkeypatch.setenv("MENAGERIE_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("MENAGERIE_BASE_URL", (tmp_path / "no-such-mirror").as_uri())
+    err = one_line_error(capsys, ["bench", "env", "--num-envs", "1", "--steps", "5"],
+                         "the Go2 model (mujoco-menagerie unitree_go2) is not available", "set MENAGERIE_ROOT")
+    assert "Traceback" not in err
+
+
+def test_sim2sim_refuses_a_zero_physics_step_and_commands_beyond_training(capsys, standing_policy):
+    """--physics-dt 0 divided by zero (traceback); --vx 1e9 was accepted."""
+    one_line_error(capsys, ["sim2sim", str(standing_policy), "--physics-dt", "0"], "physics_dt = 0.0 s")
+    one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx", "1e9"], "vx = 1000000000.0", "+-2.25")
+    one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx-schedule", "0:1,1:9"], "vx = 9.0")

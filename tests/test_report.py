@@ -206,3 +206,21 @@ def test_cli_writes_the_report_for_the_terrains_present(tmp_path, capsys):
     assert "No conditioned method evaluated here." in text.split("### Even terrain")[1].split("###")[0]
     assert (out / "pareto_rough.png").is_file() and not (out / "pareto_flat.png").exists()
     assert str(out / "report.md") in capsys.readouterr().out
+
+
+def test_noise_knob_table_reads_the_optional_noise_columns(tmp_path):
+    from quietpaw.evaluate.report import knob_table, load_eval
+
+    rows = synthetic_rows()
+    for r in rows:  # the level follows c_hat (dL 20), the microphone the level plus 90 dB
+        r["cost_db"] = 20 * (r["cost"] - 1)
+        r["db_a"], r["touchdown_speed"], r["cadence"] = 90 + r["cost_db"], 0.3 + r["cost"], 12.0
+    loaded = load_eval([write_csv(tmp_path / "with", rows, COLUMNS + ["cost_db", "db_a", "touchdown_speed",
+                                                                       "cadence"])])
+    lines = knob_table(loaded).splitlines()[2:]
+    cncp = [line.split("|")[1:-1] for line in lines if line.startswith("| CNCP | Even")]
+    assert [c[2].strip() for c in cncp] == ["0", "1"]
+    # CNCP: c_hat = eps + 0.05 at both speeds and seeds -> level -19.0 / 0.0 dB, mic 71.0 / 90.0 dB(A)
+    assert [float(c[4]) for c in cncp] == [-19.0, 0.0] and [float(c[5]) for c in cncp] == [71.0, 90.0]
+    without = knob_table(load_eval([write_csv(tmp_path / "without", rows)]))
+    assert "| CNCP | Even | 0 | 0.050 | — | — | — | — |" in without  # older eval.csv: not measured

@@ -1,7 +1,14 @@
-"""Training runs on the real Go2 task: run directory, resume, checkpoints, policy loading, CLI, config errors."""
+"""Training runs on the real Go2 task: run directory (one writer, restart, umask), resume, checkpoints, policy
+loading, CLI, config errors."""
 
 import csv
+import json
+import os
 import shutil
+import signal
+import stat
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -12,7 +19,7 @@ from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, save_che
 from quietpaw.learn.config import CurriculumConfig, NetworkConfig, make_train_config
 from quietpaw.learn.curriculum import gait_reward_scale
 from quietpaw.learn.policy import load_policy
-from quietpaw.learn.runner import COLUMNS, Runner
+from quietpaw.learn.runner import COLUMNS, Runner, RunDirectoryBusy, RunLock
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
@@ -154,3 +161,68 @@ def test_curriculum_decays_gait_rewards_at_a_fraction_of_the_run():
     assert gait_reward_scale(cfg, 200, 1000) == pytest.approx(gait_reward_scale(cfg, 2000, 10000))
     scales = [gait_reward_scale(cfg, k, 1000) for k in range(1000)]
     assert all(a >= b for a, b in zip(scales, scales[1:]))
+
+
+def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_path, capsys):
+    """Before the lock, two `quietpaw train` on one directory both ran and interleaved two seeds into
+    one metrics.csv. The holder here is a Runner of this process; the lock is released with it."""
+    run_dir = tmp_path / "run"
+    holder = Runner.create(make_train_config("ppo", iterations=1, **SMALL), run_dir)
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1", *CLI_SMALL]
+    for extra in ([], ["--force"], ["--resume"]):
+        assert main([*args, *extra]) == 2
+        err = capsys.readouterr().err
+        assert f"run directory {run_dir} is in use by quietpaw train (pid {os.getpid()} on" in err, err
+        assert err.count("\n") == 1
+    with pytest.raises(RunDirectoryBusy):
+        Runner.resume(run_dir)
+    holder.close()
+    assert main([*args, "--force"]) == 0 and iterations_in_csv(run_dir) == [1]
+
+
+def test_the_lock_of_a_killed_writer_is_released(tmp_path):
+    """flock is dropped by the kernel when its process dies, kill -9 included: no stale lock to clear."""
+    run_dir = tmp_path / "run"
+    code = ("import os, signal, sys; from pathlib import Path; from quietpaw.learn.runner import RunLock; "
+            "RunLock(Path(sys.argv[1])); print('locked', flush=True); os.kill(os.getpid(), signal.SIGKILL)")
+    done = subprocess.run([sys.executable, "-c", code, str(run_dir)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGKILL and done.stdout == "locked\n"
+    assert "pid" in (run_dir / ".lock").read_text()  # the dead holder's name is still written there
+    RunLock(run_dir).release()  # ... but the lock is free
+
+
+def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_over(tmp_path, capsys):
+    """Before, such a run could be neither resumed (no last.pt) nor restarted without --force. Also:
+    --checkpoint-every sets the interval and may change with --resume; orphan temporaries of a crash
+    are removed by the next writer."""
+    run_dir = tmp_path / "run"
+    runner = Runner.create(make_train_config("ppo", iterations=2, **{**SMALL, "checkpoint_interval": 50}), run_dir)
+    runner.setup()  # config.json and metrics.csv written, then a crash before the first checkpoint
+    runner.close()
+    orphan = run_dir / ".last.pt.0123abcd.tmp"
+    orphan.write_bytes(b"half a checkpoint")
+    assert not (run_dir / "last.pt").exists()
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--resume", *CLI_SMALL]
+    assert main([*args, "--checkpoint-every", "1"]) == 0
+    assert "no checkpoint yet" in capsys.readouterr().err
+    assert not orphan.exists() and not list(run_dir.glob(".*.tmp"))
+    assert iterations_in_csv(run_dir) == [1, 2] and load_checkpoint(run_dir / "last.pt")["iteration"] == 2
+    assert json.loads((run_dir / "config.json").read_text())["checkpoint_interval"] == 1
+    assert main([*args, "--iterations", "3", "--checkpoint-every", "7"]) == 0  # a real resume, interval changed
+    assert iterations_in_csv(run_dir) == [1, 2, 3]
+    assert json.loads((run_dir / "config.json").read_text())["checkpoint_interval"] == 7
+    assert main(["train", "--method", "ppo", "--run-dir", str(tmp_path / "none"), "--resume", *CLI_SMALL]) == 2
+    assert "no run to resume in" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_run_files_get_the_users_umask(tmp_path, umask):
+    """tempfile.mkstemp made every file 0600 whatever the umask; now 0666 & ~umask, as open() gives."""
+    old = os.umask(umask)
+    try:
+        run_dir = tmp_path / "run"
+        Runner.create(make_train_config("ppo", iterations=1, **SMALL), run_dir).learn(progress=False)
+    finally:
+        os.umask(old)
+    for name in ("config.json", "metrics.csv", "last.pt", "best.pt"):
+        assert stat.S_IMODE((run_dir / name).stat().st_mode) == 0o666 & ~umask, name

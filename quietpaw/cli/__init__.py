@@ -9,14 +9,24 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
-COMMANDS = ("train", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio", "bench")
+COMMANDS = ("train", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio", "calibrate",
+            "bench")
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the usage block is one `--help` away); subcommand parsers
+    inherit it."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="quietpaw",
         description="Noise-conditioned Go2 locomotion: train, evaluate, export, deploy, measure.",
     )
@@ -28,15 +38,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Bad input (ValueError, which ConfigError is) and file-system refusals (OSError:
+    missing, read-only, a file where a folder belongs) print one line, `quietpaw CMD: error: ...`, and
+    exit 2; anything else unexpected prints one line too, marked as such (QUIETPAW_DEBUG=1 re-raises it
+    with its traceback)."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
-        print(f"quietpaw {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError, MemoryError) as exc:
+        print(f"quietpaw {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if os.environ.get("QUIETPAW_DEBUG"):
+            raise
+        print(f"quietpaw {args.command}: unexpected error: {type(exc).__name__}: {one_line(exc)} (set "
+              f"QUIETPAW_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+
+
+def one_line(exc: BaseException) -> str:
+    """The exception's message on one line (OSError's own form names the errno and the path)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":

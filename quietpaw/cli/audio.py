@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.audio.plot import plot_timeline
     from quietpaw.audio.spl import SplConfig, measure_spl
 
+    _check_paths(args)
     config = SplConfig(window_s=args.window, weighting=args.weighting)
     extra = {}
     if args.recording.lower().endswith(".npz"):
@@ -69,6 +70,26 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_text(report, extra)
     return 0
+
+
+def _check_paths(args: argparse.Namespace) -> None:
+    """Input files that are folders or not what their name says, and unwritable outputs, before any work."""
+    import zipfile
+
+    from quietpaw.config import check_output_file
+
+    for option, path in (("RECORDING", args.recording), ("--background", args.background),
+                         ("--calibration-tone", args.calibration_tone)):
+        if path is not None and Path(path).is_dir():
+            raise ValueError(f"{option} {path} is a directory; expected a WAV/FLAC file"
+                             f"{' or a .npz contact log' if option == 'RECORDING' else ''}")
+    if args.recording.lower().endswith(".npz") and Path(args.recording).is_file() \
+            and not zipfile.is_zipfile(args.recording):
+        raise ValueError(f"RECORDING {args.recording} is not a .npz archive (numpy.savez); expected the contact "
+                         f"log of a simulated rollout")
+    for option, path in (("--plot", args.plot), ("--simulate", args.simulate)):
+        if path is not None:
+            check_output_file(path, option)
 
 
 def _calibration(args: argparse.Namespace) -> Calibration:

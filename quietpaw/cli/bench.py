@@ -38,6 +38,8 @@ def _bench_env(args: argparse.Namespace) -> int:
     from quietpaw.task.bench import bench_env
     from quietpaw.task.config import EnvConfig
 
+    if args.threads is not None and args.threads < 1:
+        raise ValueError(f"--threads {args.threads}: expected a positive number of physics threads")
     cfg = EnvConfig(terrain=args.terrain, sim=SimConfig(scene=args.scene))
     cfg.randomization.enabled = not args.no_randomization
     r = bench_env(cfg, args.num_envs, args.steps, args.threads)

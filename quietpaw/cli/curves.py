@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,7 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _curves(args: argparse.Namespace) -> int:
+    from quietpaw.config import check_output_file
     from quietpaw.learn.curves import plot_curves
 
+    if args.smooth < 1:
+        raise ValueError(f"--smooth {args.smooth}: expected a window of at least 1 iteration")
+    if Path(args.out).suffix.lower() not in IMAGE_SUFFIXES:
+        raise ValueError(f"--out {args.out}: expected an image file name ending in {', '.join(IMAGE_SUFFIXES)}")
+    check_output_file(args.out, "--out")
     print(plot_curves(args.runs, args.out, args.smooth))
     return 0

@@ -42,11 +42,16 @@ def run(args: argparse.Namespace) -> int:
     prefer_headless()  # before mujoco is imported: MuJoCo reads MUJOCO_GL once
     import torch
 
+    from quietpaw.cli.eval import check_speeds
+    from quietpaw.config import check_output_dir
     from quietpaw.demo.clip import ClipConfig
     from quietpaw.demo.runner import DemoConfig, run_demo
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
+    check_output_dir(args.out, "--out")  # before the rollouts, not after
+    check_speeds("--speeds", args.speeds or ())
+    check_speeds("--video-vx", () if args.video_vx is None else (args.video_vx,))
     torch.set_num_threads(args.torch_threads)
     given = {"epsilons": args.epsilons and tuple(args.epsilons), "speeds": args.speeds and tuple(args.speeds),
              "episodes": args.episodes, "duration_s": args.duration, "video_vx": args.video_vx}

@@ -30,12 +30,15 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from quietpaw.config import check_output_file
     from quietpaw.deploy.go2_bridge import BridgeConfig, BridgeError, run_deploy
     from quietpaw.deploy.safety import SafetyConfig
 
     cfg = BridgeConfig(interface=args.interface, domain_id=args.domain_id, epsilon=args.epsilon, vx=args.vx,
                        max_vx=args.max_vx, duration_s=args.duration, stand_down_s=args.stand_down,
                        safety=SafetyConfig(ramp_s=args.ramp))
+    if args.log:
+        check_output_file(args.log, "--log")  # before the robot moves, not after the run
     try:
         result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard)
     except BridgeError as exc:

@@ -39,13 +39,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def check_speeds(option: str, speeds) -> None:
+    """Forward speeds within the training command range (`contract.COMMAND_LIMITS`); NaN is refused too."""
+    from quietpaw.deploy.contract import COMMAND_LIMITS
+
+    limit = COMMAND_LIMITS["vx"]
+    bad = [v for v in speeds if not abs(v) <= limit]
+    if bad:
+        raise ValueError(f"{option} {' '.join(map(str, bad))}: expected speeds within +-{limit:g} m/s (the training "
+                         f"command range)")
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from quietpaw.config import check_output_dir
     from quietpaw.evaluate.rollout_grid import DEFAULT_SPEEDS, GridConfig, evaluate_runs
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
+    check_output_dir(args.out, "--out")  # before the grid runs, not after
+    check_speeds("--speeds", args.speeds or ())
     torch.set_num_threads(args.torch_threads)
     grid = GridConfig(
         epsilons=None if args.epsilons is None else tuple(args.epsilons),

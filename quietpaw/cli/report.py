@@ -22,8 +22,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from quietpaw.config import check_output_dir
     from quietpaw.evaluate.report import write_report
 
+    for name, value in (("--ref-cost", args.ref_cost), ("--ref-tracking", args.ref_tracking)):
+        if not 0 < value < float("inf"):
+            raise ValueError(f"{name} {value}: expected a reference point > 0 (the hypervolume's worst corner)")
+    check_output_dir(args.out, "--out")
     path = write_report(args.eval_dirs, args.out, ref=(args.ref_cost, args.ref_tracking))
     print(f"wrote {path}")
     return 0

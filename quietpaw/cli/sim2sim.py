@@ -35,10 +35,14 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.config import atomic_write_bytes
+    from quietpaw.config import atomic_write_bytes, check_output_file
     from quietpaw.deploy import sim2sim as s2s
     from quietpaw.deploy.contract import load_exported
 
+    if args.compare and args.report:  # output paths first: a bad one must not cost the run
+        check_output_file(args.report, "--report")
+    elif not args.compare:
+        check_output_file(args.csv, "--csv")
     policy = load_exported(args.dir)
     if args.compare:
         rows = s2s.transfer_table(policy, vx=args.vx, duration_s=args.duration, physics_dt=args.physics_dt,

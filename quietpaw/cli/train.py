@@ -50,8 +50,10 @@ def default_run_dir(method: str, terrain: str, seed: int, epsilon: float | None,
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    from quietpaw.config import check_output_dir
     from quietpaw.learn.config import make_train_config
-    from quietpaw.learn.runner import Runner, check_memory
+    from quietpaw.learn.runner import Runner
+    from quietpaw.sim.mujoco_batch import check_memory
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
@@ -74,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
                                 cost_weight=args.cost_weight, iterations=args.iterations, num_envs=args.num_envs,
                                 torch_threads=args.torch_threads, physics_threads=args.physics_threads,
                                 checkpoint_interval=args.checkpoint_every)
-        check_memory(cfg)
+        check_output_dir(run_dir, "run directory")
+        check_memory(cfg.num_envs)  # before Runner.create, which --force lets delete the old run
         runner = Runner.create(cfg, run_dir, force=args.force)
     metrics = runner.learn(progress=not args.no_progress)
     if metrics:

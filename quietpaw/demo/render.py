@@ -41,7 +41,7 @@ class RenderConfig:
     elevation_deg: float = -15.0
     azimuth_deg: float = 90.0
     shadows: bool = False
-    meter_db: tuple[float, float] = (30.0, 90.0)
+    meter_db: tuple[float, float] = (60.0, 95.0)
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):

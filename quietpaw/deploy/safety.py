@@ -10,11 +10,12 @@ bridge sends dq* = tau_ff = 0, so bounding q* bounds the torque at the measured 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from quietpaw.config import ConfigError
+from quietpaw.deploy.contract import KD_MAX
 
 
 @dataclass
@@ -42,6 +43,9 @@ class SafetyConfig:
     exit_damping_s: float = 1.0
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                raise ConfigError(f"safety.{f.name} = {getattr(self, f.name)}: expected a finite number")
         for name in ("ramp_s", "stale_s", "damping_kd", "max_tilt"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"safety.{name} must be > 0, got {getattr(self, name)}")
@@ -50,6 +54,9 @@ class SafetyConfig:
                 raise ConfigError(f"safety.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.torque_fraction <= 1:
             raise ConfigError(f"safety.torque_fraction must lie in (0, 1], got {self.torque_fraction}")
+        if self.damping_kd > KD_MAX:
+            raise ConfigError(f"safety.damping_kd = {self.damping_kd}: expected at most the Go2 bound KD_MAX = "
+                              f"{KD_MAX:g} N m s/rad")
         if self.max_tilt >= math.pi / 2:
             raise ConfigError(f"safety.max_tilt must be below pi/2 rad, got {self.max_tilt}")
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from quietpaw.audio import synth
 from quietpaw.config import ConfigError, save_csv
-from quietpaw.deploy.contract import ExportedPolicy, Measured, projected_gravity
+from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy, Measured, projected_gravity
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
 
@@ -82,9 +82,19 @@ class Sim2SimConfig:
     init_height: float = 0.34
 
     def __post_init__(self) -> None:
+        if not 0 < self.physics_dt < math.inf:  # the whole-multiple rule of Sim2Sim bounds it from above
+            raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step > 0 s")
+        if not 0 < self.duration_s < math.inf:
+            raise ConfigError(f"duration_s = {self.duration_s} s: expected a time > 0 s")
         if not 0 <= self.settle_s < self.duration_s:
             raise ConfigError(f"need 0 <= settle_s < duration_s, got settle_s {self.settle_s} s, "
                               f"duration_s {self.duration_s} s")
+        commands = [("vx", self.vx), ("vy", self.vy), ("yaw_rate", self.yaw_rate)]
+        commands += [("vx", v) for _, v in self.vx_schedule]
+        for name, value in commands:  # what the policies were trained on; NaN fails too
+            if not abs(value) <= COMMAND_LIMITS[name]:
+                raise ConfigError(f"{name} = {value}: expected a command within +-{COMMAND_LIMITS[name]:g} (the "
+                                  f"training command range)")
 
 
 @dataclass

@@ -68,9 +68,15 @@ class EvalRow:
     tracking_error: float  # m/s, mean over episodes of mean |v_cmd - v| after settling
     impact_speed_sq: float  # mean squared touchdown speed, m^2/s^2
     impact_force_top10: float  # mean of the top 10% per-substep contact forces, N
+    # optional (NaN when the file lacks them): how loud, in the units a listener uses
+    cost_db: float = math.nan  # the cost's level, dB re E_ref
+    db_a: float = math.nan  # simulated microphone, dB(A)
+    touchdown_speed: float = math.nan  # mean normal touchdown speed, m/s
+    cadence: float = math.nan  # touchdowns per second
 
 
-REQUIRED_COLUMNS = tuple(f.name for f in fields(EvalRow))
+OPTIONAL_COLUMNS = ("cost_db", "db_a", "touchdown_speed", "cadence")
+REQUIRED_COLUMNS = tuple(f.name for f in fields(EvalRow) if f.name not in OPTIONAL_COLUMNS)
 _TEXT_COLUMNS = ("run", "method", "terrain")
 
 
@@ -118,7 +124,7 @@ def read_eval_csv(path: Path) -> list[EvalRow]:
 
 def _parse_row(raw: Mapping[str, str | None], where: str) -> EvalRow:
     values: dict[str, object] = {}
-    for name in REQUIRED_COLUMNS:
+    for name in REQUIRED_COLUMNS + tuple(c for c in OPTIONAL_COLUMNS if c in raw):
         text = (raw[name] or "").strip()
         if name in _TEXT_COLUMNS:
             values[name] = text
@@ -294,6 +300,29 @@ def table1(rows: list[EvalRow]) -> str:
     return markdown_table(header, lines)
 
 
+KNOB_COLUMNS = (("cost", "c_hat", 3), ("cost_db", "level (dB re E_ref)", 1), ("db_a", "mic dB(A)", 1),
+                ("touchdown_speed", "touchdown speed (m/s)", 2), ("cadence", "cadence (steps/s)", 1),
+                ("tracking_error", "tracking error (m/s)", 3))
+
+
+def knob_table(rows: list[EvalRow]) -> str | None:
+    """The noise knob per conditioned method and terrain: at the smallest and the largest
+    epsilon, each column's mean over speeds and seeds; None without conditioned rows."""
+    grid = epsilon_grid(rows)
+    keys = sorted({(r.method, r.terrain) for r in rows if r.method in CONDITIONED and math.isfinite(r.epsilon)},
+                  key=lambda k: (list(METHODS).index(k[0]), k[1]))
+    if len(grid) < 2 or not keys:
+        return None
+    lines = []
+    for method, terrain in keys:
+        for eps in (grid[0], grid[-1]):
+            cell = [r for r in rows if (r.method, r.terrain, r.epsilon) == (method, terrain, eps)]
+            means = [_finite_mean(getattr(r, c) for r in cell) for c, _, _ in KNOB_COLUMNS]
+            lines.append([METHODS[method], TERRAINS[terrain], f"{eps:g}",
+                          *(f"{v:.{d}f}" if math.isfinite(v) else NO_DATA for v, (_, _, d) in zip(means, KNOB_COLUMNS))])
+    return markdown_table(["Method", "Terrain", "ε", *(h for _, h, _ in KNOB_COLUMNS)], lines)
+
+
 TABLE2_COLUMNS = (  # FrontMetrics field, header, lower is better
     ("hypervolume", "Hypervolume ↑", False),
     ("sparsity_std", "Sparsity (std of gaps) ↓", True),
@@ -428,8 +457,16 @@ def write_report(
         "Oracle runs of one seed are pooled. Oracle MORL has no ε: per seed its runs sorted by "
         "ascending cost weight are matched to ε sorted descending (violation from the mean cost), "
         "— if its number of runs differs from the number of ε values. PPO is unconstrained (no violation).",
-        "## Table II — hypervolume and sparsity per target speed (×10⁻²)",
     ]
+    knob = knob_table(rows)
+    if knob:
+        parts += ["## The noise knob", knob,
+                  "Means over target speeds and seeds at the smallest and the largest ε. c_hat is the "
+                  "normalized cost; its level is 10 log10(E_bar / E_ref) (acoustic cost); the microphone "
+                  "is the simulated one (docs/audio.md); touchdown speed is the mean normal approach "
+                  "speed and cadence the touchdowns per second, so quieter steps and fewer steps are "
+                  "told apart. — where the evaluation did not measure it."]
+    parts.append("## Table II — hypervolume and sparsity per target speed (×10⁻²)")
     note = (
         f"Reference point (normalized cost, tracking error) = ({ref[0]:g}, {ref[1]:g} m/s). "
         f"Normalization: cost / {ref[0]:g}, tracking error / {ref[1]:g} m/s, so the reference becomes "

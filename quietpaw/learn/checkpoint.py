@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 import os
+import pickle
+import re
 from pathlib import Path
 
 import torch
@@ -34,9 +36,13 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:  # not a torch archive at all; torch's advice (weights_only=False) is unsafe
+        raise CheckpointError(f"checkpoint {path} is corrupted or truncated and cannot be read: it is not a "
+                              f"PyTorch checkpoint file") from None
     except Exception as exc:  # torch raises several types for truncated/corrupted archives
+        reason = str(exc).split(". ")[0]  # the first sentence; the rest is torch's advice
         raise CheckpointError(f"checkpoint {path} is corrupted or truncated and cannot be read "
-                              f"({type(exc).__name__}: {exc})") from exc
+                              f"({type(exc).__name__}: {reason})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a QuietPaw training checkpoint")
     if data["version"] != VERSION:
@@ -45,3 +51,18 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks {missing}")
     return data
+
+
+def load_state(target, state: dict, path: str | os.PathLike) -> None:
+    """`target.load_state_dict(state)`; CheckpointError naming the file when the checkpoint's tensors do not
+    fit the networks of the method and sizes it records (a file edited, or mixed from two runs)."""
+    try:
+        target.load_state_dict(state)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        text = str(exc)
+        found = re.search(r"size mismatch for (\S+): copying a param with shape torch.Size\((\[.*?\])\) from "
+                          r"checkpoint, the shape in current model is torch.Size\((\[.*?\])\)", text)
+        detail = (f"{found[1]} is {found[2]}, the method's network needs {found[3]}" if found
+                  else " ".join(text.split())[:160])
+        raise CheckpointError(f"checkpoint {path} does not fit the method and network sizes it records "
+                              f"({detail}); it was edited or mixed from two runs") from None

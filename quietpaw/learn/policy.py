@@ -11,7 +11,7 @@ from torch import nn
 
 from quietpaw.config import ConfigError, from_dict
 from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.checkpoint import load_checkpoint
+from quietpaw.learn.checkpoint import load_checkpoint, load_state
 from quietpaw.learn.conditioning import Conditioning
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.methods import Method, get_method
@@ -88,7 +88,7 @@ def load_policy(path: str | os.PathLike) -> LoadedPolicy:
     method = get_method(ckpt["method"])
     model = ActorCritic(method.conditioning, ckpt["num_obs"], ckpt["num_critic_obs"], ckpt["num_actions"],
                         cfg.network, cfg.ppo.init_action_std, cfg.ppo.normalize_observations)
-    model.load_state_dict(ckpt["trainer"]["model"])
+    load_state(model, ckpt["trainer"]["model"], path)
     module = PolicyModule(model.obs_normalizer, model.actor, method.conditioning).eval()
     return LoadedPolicy(module, method, cfg, int(ckpt["iteration"]),
                         [(str(n), int(s)) for n, s in ckpt["obs_layout"]], float(ckpt["dt"]), path)

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.config import TEMP_SUFFIX, ConfigError, atomic_write_bytes, from_dict, load_json, save_json, to_dict
-from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
+from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.trainer import EPSILON_BINS, Trainer, bin_name
 
@@ -62,6 +62,7 @@ class RunLock:
     the holder's process ends however it ends (kill -9 included), so a crash never leaves it held."""
 
     def __init__(self, run_dir: Path) -> None:
+        self._fd: int | None = None
         run_dir.mkdir(parents=True, exist_ok=True)
         fd = os.open(run_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
         try:
@@ -74,7 +75,7 @@ class RunLock:
         os.ftruncate(fd, 0)
         os.write(fd, f"quietpaw train (pid {os.getpid()} on {socket.gethostname()}, since "
                      f"{time.strftime('%Y-%m-%d %H:%M:%S')})\n".encode())
-        self._fd: int | None = fd
+        self._fd = fd
         for orphan in run_dir.glob(f".*{TEMP_SUFFIX}"):  # an atomic write a crash interrupted
             orphan.unlink()
 
@@ -173,11 +174,14 @@ class Runner:
         change the results' meaning). A run stopped before its first checkpoint (config.json, no last.pt)
         is started over from its config.json (`restarted`)."""
         run_dir = Path(run_dir)
-        if not ((run_dir / "last.pt").exists() or (run_dir / "config.json").is_file()):
-            raise FileNotFoundError(f"no run to resume in {run_dir} (neither last.pt nor config.json); start it "
+        missing = FileNotFoundError(f"no run to resume in {run_dir} (neither last.pt nor config.json); start it "
                                     f"without --resume")
-        lock = RunLock(run_dir)
+        if not run_dir.is_dir():
+            raise missing
+        lock = RunLock(run_dir)  # first: a run another process is writing is named as such
         try:
+            if not ((run_dir / "last.pt").exists() or (run_dir / "config.json").is_file()):
+                raise missing
             changes = {"iterations": iterations, "torch_threads": torch_threads, "physics_threads": physics_threads,
                        "checkpoint_interval": checkpoint_interval}
             changes = {k: v for k, v in changes.items() if v is not None}
@@ -211,7 +215,11 @@ class Runner:
             self.close()
             raise
         if ckpt:
-            self.trainer.load_state_dict(ckpt["trainer"])
+            try:
+                load_state(self.trainer, ckpt["trainer"], self.run_dir / "last.pt")
+            except CheckpointError:
+                self.close()
+                raise
             self.wall_before, self.best_score = ckpt["wall_s"], ckpt["best_score"]
             self.window.extend(ckpt["score_window"])
         return self.trainer

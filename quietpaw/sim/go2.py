@@ -95,7 +95,12 @@ def load_spec(scene: str) -> mujoco.MjSpec:
 
     if scene not in SCENES:
         raise ConfigError(f"unknown scene {scene!r}; expected one of {list(SCENES)}")
-    return mujoco_menagerie.get("unitree_go2").spec(SCENES[scene])
+    try:
+        return mujoco_menagerie.get("unitree_go2").spec(SCENES[scene])
+    except mujoco_menagerie.MenagerieError as exc:  # offline: the first use downloads the model
+        raise ConfigError(f"the Go2 model (mujoco-menagerie unitree_go2) is not available: {exc}; on a machine "
+                          f"without internet access set MENAGERIE_ROOT to a local copy of mujoco_menagerie "
+                          f"(see README, Set-up)") from None
 
 
 def build_spec(sim: SimConfig, terrain: str = "flat",

@@ -13,12 +13,32 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjb
 
+from quietpaw.config import ConfigError
 from quietpaw.sim import go2, terrain as terrain_mod
 from quietpaw.sim.engine import State, Substeps
 
 # `Batch.warning` is (nsim, mjNWARNING, 2) of mjWarningStat {lastinfo, number}: the count is field 1.
 # (lastinfo is e.g. the index of the bad qpos element, 0 for the first: it cannot tell a warning.)
 WARNING_COUNT = 1
+# Resident memory per environment of a Go2Env (MuJoCo data, recorded sensors, task arrays), measured:
+# 1.18 MB at 512 environments (scene_mjx, flat; the fixed overhead of the process comes on top).
+BYTES_PER_ENV = 1.2e6
+
+
+def check_memory(num_envs: int) -> None:
+    """ConfigError, before anything is allocated, if `num_envs` simulations cannot fit in the memory
+    this machine has available (Linux MemAvailable; no check where it is unknown). Too many
+    environments would otherwise end in std::bad_alloc or the kernel's out-of-memory kill."""
+    try:
+        with open("/proc/meminfo") as f:
+            available = next(int(line.split()[1]) * 1024 for line in f if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration, ValueError):
+        return
+    needed = num_envs * BYTES_PER_ENV
+    if needed > available:
+        raise ConfigError(f"num_envs = {num_envs}: {num_envs} simulations need about {needed / 1e9:.3g} GB of "
+                          f"memory and this machine has {available / 1e9:.3g} GB available; use at most "
+                          f"{int(available // BYTES_PER_ENV)} environments")
 
 
 class MujocoBatchEngine:
@@ -28,6 +48,7 @@ class MujocoBatchEngine:
                  rough: terrain_mod.TerrainConfig | None = None, num_threads: int | None = None):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        check_memory(num_envs)
         self.sim_cfg = sim
         rough = rough or terrain_mod.TerrainConfig()
         self.model = go2.build_spec(sim, terrain, rough).compile()
