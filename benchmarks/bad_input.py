@@ -8,7 +8,8 @@ the commands in the table are relative: two one-iteration runs (ppo, cncp; 8 env
 of the cncp run, broken copies of it, and small audio files. `--readonly DIR` names an empty folder on a
 read-only file system for the read-only cases (root ignores permission bits, so a chmod'ed folder only
 works for other users; without the option a 0555 folder is used). A case passes when a refusal exits
-non-zero with exactly one line on stderr and no traceback, and an accepted case exits 0.
+non-zero with exactly one line on stderr and no traceback, and an accepted case exits 0; a refusal that
+deleted the run it was given is DATA LOST.
 """
 
 from __future__ import annotations
@@ -32,11 +33,11 @@ from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
 
 QUIETPAW = str(Path(sys.executable).with_name("quietpaw"))
 SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
-RO = "RO"  # placeholder for the read-only folder
+RO = "RO"  # how the table names the read-only folder
 DEPLOY = ["--interface", "lo", "--domain-id", "201", "--no-keyboard", "--duration", "1"]
 S2S = ["--duration", "0.5", "--settle", "0"]
 
-# (command after `quietpaw`, what should happen: "refuse" or "accept"); "{RO}" is the read-only folder.
+# (command after `quietpaw`, its arguments, what should happen: "refuse" or "accept"); "{RO}": the read-only folder.
 CASES: list[tuple[str, list[str], str]] = [
     # -- train ---------------------------------------------------------------------------------
     ("train", ["--method", "walk"], "refuse"),
@@ -276,6 +277,8 @@ def run_case(work: Path, command: str, args: list[str], readonly: str, env: dict
 
 
 def verdict(row: dict, expect: str) -> str:
+    if row.get("data_lost"):
+        return "DATA LOST"
     if row["traceback"]:
         return "TRACEBACK"
     if expect == "accept":
@@ -301,23 +304,26 @@ def main() -> int:
         fixtures(work)
         rows = []
         cases = [(c, a, e) for c, a, e in CASES if not args.only or args.only in " ".join([c, *a])]
-        offline = ("sim2sim", ["exported", *S2S], "refuse")  # the robot model unavailable offline
+        offline = ("sim2sim", ["exported", *S2S])  # the robot model unavailable offline
         for command, case_args, expect in cases:
             rows.append((run_case(work, command, case_args, readonly, env), expect))
         if not args.only:
             cache = work / "empty-cache"
             cache.mkdir()
-            offline_env = {k: v for k, v in env.items() if k != "MENAGERIE_ROOT"} | {"MENAGERIE_CACHE_DIR": str(cache)}
+            offline_env = {k: v for k, v in env.items() if k != "MENAGERIE_ROOT"}  # as on a machine offline
+            offline_env.update(MENAGERIE_CACHE_DIR=str(cache), MENAGERIE_BASE_URL=(work / "no-mirror").as_uri())
             row = run_case(work, offline[0], offline[1], readonly, offline_env)
-            row["command"] = "MENAGERIE_ROOT= (offline, empty cache) " + row["command"]
+            row["command"] = "(no MENAGERIE_ROOT, empty cache, no download source) " + row["command"]
             rows.append((row, "refuse"))
             rows.append((concurrent_writers(work, env), "refuse"))
+            rows.append((forced_restart_kept(work, env), "refuse"))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print("| # | command | exit | message | verdict |\n|---|---|---|---|---|")
     for i, (row, expect) in enumerate(rows, 1):
-        message = row["message"].replace("|", "\\|").replace(str(work) + "/", "").replace(socket.gethostname(), "HOST")
-        print(f"| {i} | `{row['command']}` | {row['rc']} | {message} | {verdict(row, expect)} |")
+        command, message = (text.replace(str(work) + "/", "").replace(readonly, RO).replace(socket.gethostname(), "HOST")
+                            for text in (row["command"], row["message"]))
+        print(f"| {i} | `{command}` | {row['rc']} | {message.replace('|', chr(92) + '|')} | {verdict(row, expect)} |")
     tally: dict[str, int] = {}
     for row, expect in rows:
         key = verdict(row, expect).split(" (")[0]
@@ -343,6 +349,18 @@ def concurrent_writers(work: Path, env: dict) -> dict:
         first.wait()
     row["command"] = "(while another train writes busy/) " + row["command"]
     row["message"] = row["message"].replace(f"pid {first.pid}", "pid PID")
+    return row
+
+
+def forced_restart_kept(work: Path, env: dict) -> dict:
+    """`--force` over an existing run with a setting that cannot run: the old run must survive the refusal."""
+    shutil.copytree(work / "run-ppo", work / "run-kept")
+    before = (work / "run-kept" / "last.pt").read_bytes()
+    row = run_case(work, "train", ["--method", "ppo", "--run-dir", "run-kept", "--force", "--iterations", "1",
+                                   "--num-envs", "1000000000", "--torch-threads", "1", "--physics-threads", "1"], "", env)
+    last = work / "run-kept" / "last.pt"
+    row["data_lost"] = not (last.exists() and last.read_bytes() == before)
+    row["message"] += " [afterwards run-kept/last.pt is " + ("GONE or changed]" if row["data_lost"] else "intact]")
     return row
 
 

@@ -210,3 +210,20 @@ def test_bad_inputs_give_clear_errors(runs, tmp_path, capsys, extra, message):
     assert main(["eval", str(runs["saferl"]), "--out", str(out), *FAST, *extra]) == 2
     assert message in capsys.readouterr().err
     assert not (out / "eval.csv").exists()
+
+
+def test_probe_is_a_fixed_evaluation_whose_score_adds_tracking_violation_and_falls(runs):
+    from quietpaw.evaluate.probe import ProbeConfig, probe
+
+    cfg = ProbeConfig(epsilons=(0.0, 1.0), speeds=SPEEDS, duration_s=DURATION, settle_s=SETTLE, seed=0)
+    policy = load_policy(runs["cncp"])
+    first, again = probe(policy, cfg, physics_threads=1), probe(policy, cfg, physics_threads=1)
+    assert first == again  # the same cells and initial states every time
+    assert first["probe_score"] == pytest.approx(
+        first["probe_tracking_error"] + first["probe_violation"] + first["probe_fall_rate"])
+    # each cell is the first episode of a direct rollout from the same initial state
+    direct = [reference_episode(runs["cncp"], eps, vx, 0) for eps in (0.0, 1.0) for vx in SPEEDS]
+    assert first["probe_tracking_error"] == pytest.approx(np.mean([d[1] for d in direct]), abs=1e-6)
+    assert first["probe_cost"] == pytest.approx(np.mean([d[0] for d in direct]), abs=1e-6)
+    saferl = probe(load_policy(runs["saferl"]), cfg, physics_threads=1)  # probed at its own epsilon
+    assert math.isfinite(saferl["probe_score"])

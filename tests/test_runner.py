@@ -226,3 +226,20 @@ def test_run_files_get_the_users_umask(tmp_path, umask):
         os.umask(old)
     for name in ("config.json", "metrics.csv", "last.pt", "best.pt"):
         assert stat.S_IMODE((run_dir / name).stat().st_mode) == 0o666 & ~umask, name
+
+
+def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts(tmp_path):
+    from quietpaw.learn.config import ProbeConfig
+
+    probe = ProbeConfig(epsilons=(0.0, 1.0), speeds=(1.0,), duration_s=1.0, settle_s=0.4)
+    run_dir = tmp_path / "run"
+    Runner.create(make_train_config("cncp", iterations=3, probe=probe, **SMALL), run_dir).learn(progress=False)
+    last, best = load_checkpoint(run_dir / "last.pt"), load_checkpoint(run_dir / "best.pt")
+    p = last["probe"]
+    assert last["score"] == pytest.approx(p["probe_tracking_error"] + p["probe_violation"] + p["probe_fall_rate"])
+    # the probe of the best checkpoint is the lowest of all; a re-probe of it gives the same score
+    assert best["score"] == last["best_score"] <= last["score"]
+    from quietpaw.evaluate.probe import probe as run_probe
+
+    assert run_probe(load_policy(run_dir / "best.pt"), probe, physics_threads=1)["probe_score"] == pytest.approx(
+        best["score"], abs=1e-6)

@@ -5,9 +5,10 @@ a Unitree Go2 over DDS at 50 Hz, epsilon adjustable live.
 name (the robot's order is FR, FL, RR, RL), the built-in sport mode stood down and released first
 through the motion-switcher service, the policy's Kp/Kd sent with every command.
 
-Order of a run, safety first: the exported directory is checked (`load_exported`) and the
-epsilon and velocity commands are validated before DDS is even opened, so bad input never sends a
-command. Then: wait for fresh state, release sport mode, ramp slowly from the measured pose to the
+Order of a run, safety first: the exported directory is checked (`load_exported`, which holds every
+motor-driving value to the Go2's own bounds, `contract.check_go2_bounds`; the controller checks them
+again) and the epsilon, velocity commands, timings and network interface are validated before DDS is
+even opened, so bad input never sends a command. Then: wait for fresh state, release sport mode, ramp slowly from the measured pose to the
 standing pose, hold it, hand over to the policy. Every tick the watchdog (stale or frozen state),
 the tilt detector and the policy's output are checked; any fault, the operator's stop (space key,
 remote L2+B), Ctrl-C and the end of the run switch to damping (kp 0, kd > 0), which is latched

@@ -146,6 +146,33 @@ class CurriculumConfig:
 
 
 @dataclass
+class ProbeConfig:
+    """The fixed evaluation that decides best.pt (`quietpaw.evaluate.probe`): one episode per
+    (epsilon, vx) cell from fixed initial states, deterministic actions, no randomization.
+
+    epsilons: constraint levels of conditioned methods.  speeds: forward-speed commands (m/s).
+    duration_s: episode length (s).  settle_s: tracking is averaged after this time (s).
+    seed: evaluation seed of the initial states, the same at every checkpoint.
+    """
+
+    epsilons: tuple[float, ...] = (0.0, 0.5, 1.0)
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5)
+    duration_s: float = 6.0
+    settle_s: float = 2.0
+    seed: int = 7
+
+    def __post_init__(self) -> None:
+        _require(len(self.epsilons) > 0 and all(0.0 <= e <= 1.0 for e in self.epsilons), "probe.epsilons",
+                 self.epsilons, "a non-empty list of constraint levels in [0, 1]")
+        _require(len(self.speeds) > 0 and all(math.isfinite(v) and 0 < v <= 3 for v in self.speeds),
+                 "probe.speeds", self.speeds, "a non-empty list of speeds in (0, 3] m/s")
+        _positive("probe.duration_s", self.duration_s)
+        _require(math.isfinite(self.settle_s) and 0 <= self.settle_s < self.duration_s, "probe.settle_s",
+                 self.settle_s, f"a time in [0, duration_s = {self.duration_s}) s")
+        _require(isinstance(self.seed, int) and self.seed >= 0, "probe.seed", self.seed, "an integer >= 0")
+
+
+@dataclass
 class TrainConfig:
     """One training run. `epsilon` is for saferl only, `cost_weight` for morl only.
 
@@ -169,6 +196,7 @@ class TrainConfig:
     network: NetworkConfig = field(default_factory=lambda: NetworkConfig(actor_hidden=CPU_HIDDEN,
                                                                          critic_hidden=CPU_HIDDEN))
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    probe: ProbeConfig = field(default_factory=ProbeConfig)
 
     @property
     def terrain(self) -> str:

@@ -5,7 +5,7 @@ Run directory layout:
     metrics.csv     one row per iteration (columns `COLUMNS`), appended as the run goes
     tensorboard/    the same metrics plus the env's episode terms, for TensorBoard
     last.pt         latest checkpoint (every checkpoint_interval iterations and at the end)
-    best.pt         checkpoint with the lowest score so far (see `score`)
+    best.pt         checkpoint with the lowest score so far on a fixed evaluation (`quietpaw.evaluate.probe`)
     .lock           the advisory lock of the one process writing the run (`RunLock`), and its name
 
 One writer per run directory: `Runner.create` and `Runner.resume` take the lock first and refuse a
@@ -13,7 +13,7 @@ directory another process holds. Files are written atomically (a temporary file,
 temporaries a crash left behind are removed when the next writer starts.
 
 A checkpoint holds networks, normalizers, optimizer and learning rate, PID multiplier
-state, the RNG state, the iteration count, the config and the score window, so
+state, the RNG state, the iteration count, the config and its probe score, so
 `Runner.resume` continues at the checkpointed iteration (iterations after it are
 redone; their CSV rows and TensorBoard events are dropped). A run stopped before its first
 checkpoint is started over by `Runner.resume`, from its saved config.json. The simulator's own state
@@ -30,7 +30,6 @@ import os
 import shutil
 import socket
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +48,6 @@ COLUMNS = (
 )
 RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", "tensorboard")
 LOCK_FILE = ".lock"
-SCORE_WINDOW = 10  # iterations averaged by the best-checkpoint score
 
 
 class RunDirectoryBusy(ConfigError):
@@ -85,14 +83,6 @@ class RunLock:
             self._fd = None
 
     __del__ = release
-
-
-def score(metrics: dict[str, float]) -> float:
-    """Best-checkpoint criterion, lower is better: training tracking error (m/s) plus the mean
-    constraint violation max(0, J_i - eps_i) (normalized cost); the two quantities of the
-    paper's Table I. Unconstrained methods have no violation term. (Episode return is not
-    used: the curriculum lowers the gait rewards during the run, so returns are not comparable.)"""
-    return metrics["tracking_error"] + metrics["cost_violation"]
 
 
 def env_seed(seed: int, iteration: int) -> int:
@@ -149,7 +139,6 @@ class Runner:
         self.trainer: Trainer | None = None
         self.log: MetricsLog | None = None
         self.wall_before, self.best_score = 0.0, math.inf
-        self.window: deque[float] = deque(maxlen=SCORE_WINDOW)
 
     @classmethod
     def create(cls, cfg: TrainConfig, run_dir: str | Path, force: bool = False) -> Runner:
@@ -221,7 +210,6 @@ class Runner:
                 self.close()
                 raise
             self.wall_before, self.best_score = ckpt["wall_s"], ckpt["best_score"]
-            self.window.extend(ckpt["score_window"])
         return self.trainer
 
     def close(self) -> None:
@@ -255,25 +243,40 @@ class Runner:
                     writer.add_scalar(f"train/{name}", metrics[name], done)
                 for name, value in episode.items():
                     writer.add_scalar(f"episode/{name}", value, done)
-                self.window.append(score(metrics))
                 bar.set_postfix(reward=f"{metrics['reward_per_step']:.3g}", cost=f"{metrics['cost_per_step']:.3f}",
                                 track=f"{metrics['tracking_error']:.3f}")
                 if done % cfg.checkpoint_interval == 0 or done == cfg.iterations:
-                    self._checkpoint(done, metrics["wall_s"])
+                    self._checkpoint(done, metrics["wall_s"], writer)
             bar.close()
             return metrics
         finally:
             writer.close()
             self.close()
 
-    def _checkpoint(self, iteration: int, wall_s: float) -> None:
-        """Save last.pt, and best.pt when the windowed score improved."""
-        env, current = self.env, sum(self.window) / len(self.window)
+    def _probe(self, iteration: int) -> dict[str, float]:
+        """The current policy on the fixed evaluation grid (`quietpaw.evaluate.probe`)."""
+        from quietpaw.evaluate.probe import probe
+        from quietpaw.learn.policy import LoadedPolicy, PolicyModule
+
+        trainer, env = self.trainer, self.env
+        model = trainer.model
+        module = PolicyModule(model.obs_normalizer, model.actor, trainer.method.conditioning)
+        policy = LoadedPolicy(module, trainer.method, self.cfg, iteration, list(env.obs_layout), env.dt,
+                              self.run_dir / "last.pt")
+        return probe(policy, self.cfg.probe, physics_threads=self.cfg.physics_threads)
+
+    def _checkpoint(self, iteration: int, wall_s: float, writer=None) -> None:
+        """Probe the policy; save last.pt, and best.pt when the probe score improved."""
+        env, probed = self.env, self._probe(iteration)
+        current = probed["probe_score"]
+        if writer is not None:
+            for name, value in probed.items():
+                writer.add_scalar(f"probe/{name.removeprefix('probe_')}", value, iteration)
         payload = {"iteration": iteration, "config": to_dict(self.cfg), "method": self.cfg.method,
                    "num_obs": env.num_obs, "num_critic_obs": env.num_critic_obs, "num_actions": env.num_actions,
                    "obs_layout": list(env.obs_layout), "dt": env.dt, "trainer": self.trainer.state_dict(),
                    "wall_s": wall_s, "score": current, "best_score": min(self.best_score, current),
-                   "score_window": list(self.window)}
+                   "probe": probed}
         if current < self.best_score:
             self.best_score = current
             save_checkpoint(self.run_dir / "best.pt", payload)
