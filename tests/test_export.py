@@ -181,3 +181,17 @@ def test_cli_export_refuses_an_output_that_is_a_file_before_exporting(runs, tmp_
     err = capsys.readouterr().err
     assert err == f"quietpaw export: error: export directory {target} is an existing file; expected a directory\n"
     assert target.read_text() == "not a directory\n"
+
+
+def test_the_shipped_policy_directory_exports_as_it_is(tmp_path):
+    """A shipped policy folder holds policy.pt, no best.pt / last.pt: export must take it (issue 12)."""
+    from pathlib import Path
+
+    from quietpaw.deploy.contract import load_exported
+    from quietpaw.deploy.export import export_run
+
+    shipped = Path(__file__).resolve().parents[1] / "policies" / "cncp-flat"
+    result = export_run(shipped, tmp_path / "out")
+    assert result.max_abs_error < 1e-4
+    policy = load_exported(tmp_path / "out")
+    assert policy.contract.noise_cost["form"] == "monotone"  # the cost it was trained on, with its constants

@@ -25,12 +25,11 @@ from torch import nn
 from quietpaw.config import atomic_write_bytes, check_output_dir, save_json, to_dict
 from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, go2_joint_limits, load_exported,
                                      validate_metadata)
-from quietpaw.learn.policy import LoadedPolicy, load_policy
+from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim import go2
 from quietpaw.task import gait
 from quietpaw.task.commands import COMMAND_NAMES, CommandSampler, PHASE, OFFSET, BOUND, FREQ
 
-CHECKPOINT_NAMES = ("best", "last")
 EXPORT_TOLERANCE = 1e-4  # max |onnxruntime - torch| accepted by the post-export check
 
 
@@ -57,10 +56,11 @@ class ExportResult:
 
 
 def resolve_checkpoint(run: str | os.PathLike, checkpoint: str = "best") -> Path:
-    """The checkpoint file: RUN/best.pt, RUN/last.pt, or the path `checkpoint` (as given, or inside RUN)."""
+    """The checkpoint file: RUN/best.pt, RUN/last.pt (a shipped policy directory's policy.pt), or
+    the path `checkpoint` (as given, or inside RUN)."""
     run = Path(run)
-    if checkpoint in CHECKPOINT_NAMES:
-        path = run / f"{checkpoint}.pt"
+    if checkpoint in RUN_CHECKPOINTS:
+        path = run_checkpoint(run, checkpoint)
     else:
         path = Path(checkpoint)
         if not path.is_file() and (run / checkpoint).is_file():

@@ -28,7 +28,7 @@ import torch
 from quietpaw.audio.synth import ContactLog, db_proxy, empty_log_arrays, get_surface, step_log_arrays
 from quietpaw.config import ConfigError, save_csv, save_json, to_dict
 from quietpaw.evaluate.report import CSV_NAME
-from quietpaw.learn.policy import LoadedPolicy, load_policy
+from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import check_kind
 from quietpaw.task.config import EnvConfig
@@ -37,8 +37,7 @@ from quietpaw.task.env import Go2Env
 
 DEFAULT_EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # SPEC §4
 DEFAULT_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25)  # SPEC §4, m/s
-CHECKPOINTS = ("best", "last")
-SHIPPED_CHECKPOINT = "policy.pt"  # the single checkpoint of a shipped policy directory (policies/)
+CHECKPOINTS = RUN_CHECKPOINTS
 SUMMARY_NAME = "summary.json"
 TOP_FRACTION = 0.1  # impact_force_top10: mean of this top fraction of in-contact substep forces
 COLUMNS = (  # eval.csv, in this order
@@ -171,9 +170,7 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
     name = path.resolve().name
     if not path.is_dir():
         raise FileNotFoundError(f"run {path}: not a directory; expected a training run directory")
-    ckpt = path / f"{grid.checkpoint}.pt"
-    if (path / SHIPPED_CHECKPOINT).is_file() and not any((path / f"{c}.pt").is_file() for c in CHECKPOINTS):
-        ckpt = path / SHIPPED_CHECKPOINT  # a shipped policy directory holds one checkpoint
+    ckpt = run_checkpoint(path, grid.checkpoint)
     if not ckpt.is_file():
         others = [p.name for p in (path / f"{c}.pt" for c in CHECKPOINTS) if p.is_file()]
         hint = f"it holds {', '.join(others)}: pick that with --checkpoint" if others else "train it first"

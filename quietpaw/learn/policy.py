@@ -77,6 +77,20 @@ class LoadedPolicy:
         return self.module(obs.float(), eps)
 
 
+RUN_CHECKPOINTS = ("best", "last")  # the checkpoints a training run directory holds
+SHIPPED_CHECKPOINT = "policy.pt"  # the single checkpoint of a shipped policy directory (policies/)
+
+
+def run_checkpoint(run_dir: str | os.PathLike, name: str) -> Path:
+    """RUN/<name>.pt (name 'best' or 'last'); in a shipped policy directory, which holds only
+    policy.pt and no run checkpoints, that file. The path may not exist."""
+    run_dir = Path(run_dir)
+    if (run_dir / SHIPPED_CHECKPOINT).is_file() and not any((run_dir / f"{c}.pt").is_file()
+                                                            for c in RUN_CHECKPOINTS):
+        return run_dir / SHIPPED_CHECKPOINT
+    return run_dir / f"{name}.pt"
+
+
 def load_policy(path: str | os.PathLike) -> LoadedPolicy:
     """The policy in a checkpoint file, or in a run directory's last.pt (the end of training;
     pass best.pt explicitly for the best-scoring checkpoint)."""
