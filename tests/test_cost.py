@@ -256,3 +256,5 @@ def test_rough_ground_normals_are_the_slope_of_the_height_field():
     assert np.abs(normals[:, :2]).max() > 0.05  # the field is not flat
     np.testing.assert_allclose(normals, expected, atol=1e-4)
     np.testing.assert_array_equal(HeightMap("flat", TerrainConfig()).normal(xy)[:, 2], 1.0)
+    # a diverged environment's NaN feet must not crash the batch
+    assert np.isfinite(hm.normal(np.array([[np.nan, 1.0]]))).all() and np.isfinite(hm(np.array([[np.inf, 0]]))).all()

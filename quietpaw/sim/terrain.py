@@ -122,7 +122,9 @@ class HeightMap:
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
     def _cell(self, xy: np.ndarray):
-        """Column, row and fractional position of xy (..., 2) in the field's grid."""
+        """Column, row and fractional position of xy (..., 2) in the field's grid (a non-finite
+        point, from a diverged simulation, is read at the centre)."""
+        xy = np.where(np.isfinite(xy), xy, 0.0)
         n = self.h.shape[0] - 1
         # MuJoCo heightfield rows run along y, columns along x.
         u = np.clip((xy[..., 0] + self.half) / self.cell, 0, n - 1e-9)
