@@ -195,3 +195,35 @@ def test_the_shipped_policy_directory_exports_as_it_is(tmp_path):
     assert result.max_abs_error < 1e-4
     policy = load_exported(tmp_path / "out")
     assert policy.contract.noise_cost["form"] == "monotone"  # the cost it was trained on, with its constants
+
+
+def test_the_onnx_file_describes_itself_and_a_disagreeing_policy_json_is_refused(tmp_path):
+    """The contract rides in the ONNX metadata_props: a lone policy.onnx loads and walks in sim2sim;
+    next to a policy.json that was edited after the export, it is refused naming the field."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    import onnx
+
+    from quietpaw.deploy.contract import ContractError, load_exported
+    from quietpaw.deploy.export import export_run
+    from quietpaw.deploy.sim2sim import Sim2SimConfig, run_sim2sim
+
+    out = tmp_path / "out"
+    export_run(Path(__file__).resolve().parents[1] / "policies" / "cncp-flat", out)
+    props = {p.key: json.loads(p.value) for p in onnx.load(str(out / "policy.onnx")).metadata_props}
+    assert props == json.loads((out / "policy.json").read_text())  # every field, the same values
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    shutil.copy(out / "policy.onnx", lone / "policy.onnx")
+    for target in (lone, lone / "policy.onnx"):
+        policy = load_exported(target)
+        assert list(policy.contract.joint_names) == props["joint_names"] and list(policy.contract.kp) == props["kp"]
+    result = run_sim2sim(load_exported(lone / "policy.onnx"), Sim2SimConfig(duration_s=2.0, settle_s=1.0))
+    assert not result.fell and result.summary["vx"] > 0.5  # it walks
+    edited = json.loads((out / "policy.json").read_text())
+    edited["action_scale"][0] *= 2
+    (out / "policy.json").write_text(json.dumps(edited))
+    with pytest.raises(ContractError, match="field 'action_scale' disagrees with the metadata of policy.onnx"):
+        load_exported(out)

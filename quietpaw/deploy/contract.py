@@ -278,17 +278,61 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
                             f"(200 Hz to 20 Hz)")
 
 
-def load_contract(directory: str | os.PathLike) -> PolicyContract:
-    """The checked policy.json of an exported directory."""
-    path = Path(directory) / JSON_FILE
+def exported_paths(target: str | os.PathLike) -> tuple[Path, Path]:
+    """(policy.onnx, policy.json) of an exported directory, or of a lone .onnx file and the
+    policy.json beside it (which may not exist)."""
+    target = Path(target)
+    if target.is_file() and target.suffix == ".onnx":
+        return target, target.parent / JSON_FILE
+    return target / ONNX_FILE, target / JSON_FILE
+
+
+def onnx_contract(onnx_path: Path) -> dict | None:
+    """The contract fields the export wrote into the ONNX file's metadata_props (each a JSON value),
+    None for an ONNX file without them. Reads the model's metadata only (onnx, no session)."""
+    import onnx
+
+    try:
+        model = onnx.load(str(onnx_path), load_external_data=False)
+    except Exception as exc:  # onnx raises protobuf's DecodeError and others for a damaged file
+        raise ContractError(f"{onnx_path} is not a readable ONNX model: {exc}") from None
+    props = {p.key: p.value for p in model.metadata_props}
+    if props.get("format") != json.dumps(FORMAT):
+        return None
+    try:
+        return {k: json.loads(v) for k, v in props.items()}
+    except json.JSONDecodeError as exc:
+        raise ContractError(f"{onnx_path}: metadata is not valid JSON: {exc}") from None
+
+
+def load_contract(target: str | os.PathLike) -> PolicyContract:
+    """The checked contract of an exported policy: its policy.json, or (a lone .onnx, or a
+    directory without policy.json) the contract inside the ONNX file's metadata. When both are
+    there they must agree field by field: a policy.json edited after the export is refused."""
+    onnx_path, path = exported_paths(target)
+    embedded = onnx_contract(onnx_path) if onnx_path.is_file() else None
     if not path.is_file():
+        if embedded is not None:
+            return validate_metadata(embedded, f"{onnx_path} metadata")
         raise FileNotFoundError(f"{path} does not exist: expected an exported policy directory "
-                                f"(quietpaw export RUN --out DIR)")
+                                f"(quietpaw export RUN --out DIR) or a policy.onnx with its metadata")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ContractError(f"{path} is not valid JSON: {exc}") from exc
-    return validate_metadata(data, str(path))
+    contract = validate_metadata(data, str(path))
+    if embedded is not None:
+        for key in sorted(set(data) | set(embedded)):
+            if json.dumps(data.get(key), sort_keys=True) != json.dumps(embedded.get(key), sort_keys=True):
+                raise ContractError(f"{path}: field {key!r} disagrees with the metadata of {onnx_path.name} "
+                                    f"({_short(data.get(key))} against {_short(embedded.get(key))}); "
+                                    "re-export, or remove the policy.json to use the ONNX file's own")
+    return contract
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 @dataclass
@@ -387,13 +431,14 @@ def _check_onnx_shapes(session, contract: PolicyContract, path: Path) -> None:
                                 f"(obs width from policy.json: {contract.history_length} x {contract.frame_dim})")
 
 
-def load_exported(directory: str | os.PathLike) -> ExportedPolicy:
-    """Load and check an exported policy directory; ContractError before anything can move."""
+def load_exported(target: str | os.PathLike) -> ExportedPolicy:
+    """Load and check an exported policy (a directory, or a lone policy.onnx carrying its
+    contract); ContractError before anything can move."""
     import onnxruntime as ort
 
-    directory = Path(directory)
-    contract = load_contract(directory)
-    path = directory / ONNX_FILE
+    path, _ = exported_paths(target)
+    directory = path.parent
+    contract = load_contract(target)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist")
     options = ort.SessionOptions()

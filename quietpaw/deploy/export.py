@@ -11,6 +11,7 @@ an R&C client must repeat epsilon itself, as in training.
 from __future__ import annotations
 
 import io
+import json
 import os
 import shutil
 import tempfile
@@ -140,10 +141,11 @@ def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportRes
         torch.onnx.export(graph, (full[:1],), buffer, input_names=["obs"], output_names=["actions"],
                           dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
         expected = policy.act(obs, eps[:, 0]).clamp(-graph.clip, graph.clip).numpy()
+    onnx_bytes = with_metadata(buffer.getvalue(), metadata)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.", suffix=".tmp"))
     try:
-        atomic_write_bytes(staging / ONNX_FILE, buffer.getvalue())
+        atomic_write_bytes(staging / ONNX_FILE, onnx_bytes)
         save_json(staging / JSON_FILE, metadata)
         exported = load_exported(staging)
         error = float(np.abs(exported.act(full.numpy()) - expected).max())
@@ -156,6 +158,19 @@ def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportRes
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return ExportResult(out_dir / ONNX_FILE, out_dir / JSON_FILE, error)
+
+
+def with_metadata(onnx_bytes: bytes, metadata: dict) -> bytes:
+    """The ONNX model with every contract field in its metadata_props (key: the field, value: its
+    JSON), so a lone policy.onnx describes itself, as Isaac Lab and mjlab exports do."""
+    import onnx
+
+    model = onnx.load_from_string(onnx_bytes)
+    del model.metadata_props[:]
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, json.dumps(value)
+    return model.SerializeToString()
 
 
 def export_run(run: str | os.PathLike, out_dir: str | os.PathLike, checkpoint: str = "best") -> ExportResult:
