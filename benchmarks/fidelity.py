@@ -2,7 +2,8 @@
 
 Replays a scripted trot (gentle and vigorous) and a 10 cm drop on both Menagerie models
 (and, optionally, on scene_mjx with other solver settings) and prints, per sequence and
-model, the normalized noise cost (SPEC Sec. 2), the peak foot contact force (largest single
+model, the mean per-step noise cost c_t (SPEC Sec. 2; E_t / E_ref for the acoustic form), the
+peak foot contact force (largest single
 substep) and the mean of the top 10 % of in-contact substep forces, with the relative
 difference to the full model. Deterministic: no randomization, no noise.
 
@@ -40,7 +41,7 @@ def replay(sim: SimConfig, actions: np.ndarray, init_height: float, form: str) -
         costs.append(float(s.cost[0]))
         forces.append(env.last_substeps.contact_force[0][env.last_substeps.contact[0]])
     f = np.sort(np.concatenate(forces))
-    return {"cost": float(cfg.cost.normalized(np.mean(costs))), "peak_force": float(f[-1]),
+    return {"cost": float(np.mean(costs)), "peak_force": float(f[-1]),
             "top10_force": float(f[-max(1, f.size // 10):].mean())}
 
 
