@@ -239,6 +239,15 @@ def test_calibrate_cost_measures_a_reference_energy_and_states_it_in_db(capsys):
     assert out["configured_db"] == pytest.approx(10 * math.log10(out["e_ref"] / CFG.e_ref))
     assert main(["calibrate-cost", "trot", "--delta-l", "-3"]) == 2
     assert "cost.delta_l_db = -3.0" in capsys.readouterr().err
+    # every bad value is refused in one line, before any rollout
+    for argv, message in ((["trot", "--episodes", "0"], "--episodes 0:"),
+                          (["trot", "--duration", "-1"], "--duration -1.0:"),
+                          (["trot", "--duration", "nan"], "--duration nan:"), (["trot", "--vx", "nan"], "--vx nan:"),
+                          (["nowhere"], "REFERENCE nowhere: not a directory"),
+                          (["trot", "--knob", "nowhere"], "--knob nowhere: not a directory")):
+        assert main(["calibrate-cost", *argv]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1
 
 
 def test_rough_ground_normals_are_the_slope_of_the_height_field():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,8 +30,20 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.evaluate import calibrate
     from quietpaw.task.cost import CostConfig
 
-    if not (args.vx == args.vx and 0 < args.vx < 10):
+    # every input is checked before any rollout: a bad --knob must not cost a measurement first
+    if not (math.isfinite(args.vx) and 0 < args.vx < 10):
         raise ValueError(f"--vx {args.vx}: expected a forward speed in (0, 10) m/s")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes {args.episodes}: expected a positive number of episodes")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration {args.duration}: expected a positive episode length in seconds")
+    policies = [("--knob", args.knob)] if args.knob is not None else []
+    if args.reference != calibrate.TROT:
+        policies.append(("REFERENCE", args.reference))
+    for option, path in policies:
+        if not Path(path).is_dir():
+            raise FileNotFoundError(f"{option} {path}: not a directory; expected a run or shipped policy directory"
+                                    + (" (or 'trot')" if option == "REFERENCE" else ""))
     cost = CostConfig() if args.delta_l is None else CostConfig(delta_l_db=args.delta_l)
     if args.reference == calibrate.TROT:
         ref = calibrate.measure_trot(args.duration)
