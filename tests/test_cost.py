@@ -267,3 +267,11 @@ def test_rough_ground_normals_are_the_slope_of_the_height_field():
     np.testing.assert_array_equal(HeightMap("flat", TerrainConfig()).normal(xy)[:, 2], 1.0)
     # a diverged environment's NaN feet must not crash the batch
     assert np.isfinite(hm.normal(np.array([[np.nan, 1.0]]))).all() and np.isfinite(hm(np.array([[np.inf, 0]]))).all()
+
+
+def test_measurement_form_replaces_only_a_different_cost_form():
+    own = cost_mod.CostConfig(e_ref=3.0)
+    assert cost_mod.measured_with(own) is own  # the run's own acoustic constants are kept
+    other = cost_mod.measured_with(cost_mod.CostConfig(form="monotone"))
+    assert other == cost_mod.CostConfig()  # a monotone-trained policy is measured with the default acoustic cost
+    assert cost_mod.measured_with(own, "literal").form == "literal"

@@ -227,3 +227,12 @@ def test_probe_is_a_fixed_evaluation_whose_score_adds_tracking_violation_and_fal
     assert first["probe_cost"] == pytest.approx(np.mean([d[0] for d in direct]), abs=1e-6)
     saferl = probe(load_policy(runs["saferl"]), cfg, physics_threads=1)  # probed at its own epsilon
     assert math.isfinite(saferl["probe_score"])
+
+
+def test_cost_form_measures_a_run_with_another_noise_cost(runs, tmp_path):
+    grid = dataclasses.replace(GRID, epsilons=(1.0,), speeds=(1.0,), episodes=1, audio=False)
+    own = evaluate_runs([runs["cncp"]], tmp_path / "own", grid, progress=False).rows[0]
+    mono = evaluate_runs([runs["cncp"]], tmp_path / "mono", dataclasses.replace(grid, cost_form="monotone"),
+                         progress=False).rows[0]
+    assert math.isfinite(own["cost_db"]) and math.isnan(mono["cost_db"])  # dB only for the acoustic form
+    assert mono["cost"] != own["cost"] and mono["tracking_error"] == own["tracking_error"]  # same rollout

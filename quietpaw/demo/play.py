@@ -21,7 +21,7 @@ import torch
 from quietpaw.config import ConfigError
 from quietpaw.demo.policies import PlayPolicy
 from quietpaw.task import commands as C
-from quietpaw.task.cost import acoustic_measure
+from quietpaw.task.cost import measured_with
 from quietpaw.task.env import Go2Env, quat_rotate_inverse
 
 # GLFW key codes as the viewer's key callback reports them.
@@ -44,7 +44,7 @@ class PlaySession:
             raise ConfigError(f"epsilon = {epsilon!r}: expected a value in [0, 1]")
         cfg = policy.env.evaluation()
         cfg.episode_length_s = PLAY_EPISODE_S
-        cfg.cost = acoustic_measure(cfg.cost)  # noise as the demo measures it, whatever the policy trained on
+        cfg.cost = measured_with(cfg.cost)  # noise as the demo measures it, whatever the policy trained on
         self.vx_range, self.yaw_range = tuple(cfg.commands.vx), tuple(cfg.commands.yaw_rate)
         for name, value, (lo, hi), unit in (("vx", vx, self.vx_range, "m/s"),
                                             ("yaw_rate", yaw_rate, self.yaw_range, "rad/s")):

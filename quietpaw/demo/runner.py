@@ -39,7 +39,7 @@ from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
 from quietpaw.evaluate.report import METHODS
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
-from quietpaw.task.cost import acoustic_measure
+from quietpaw.task.cost import measured_with
 from quietpaw.learn.policy import LoadedPolicy
 from quietpaw.task.config import EnvConfig
 
@@ -118,7 +118,7 @@ def run_demo(policy_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: De
     out = Path(out_dir)
     # noise is measured with the acoustic cost (SPEC Sec. 2), whatever cost the policy was trained on
     env = dataclasses.replace(policy.config.env.evaluation(), terrain="flat", episode_length_s=cfg.duration_s,
-                              cost=acoustic_measure(policy.config.env.cost))
+                              cost=measured_with(policy.config.env.cost))
     plan = RunPlan(policy.path.parent.name, policy.path.parent, policy, tuple(cfg.epsilons), tuple(cfg.speeds), env)
     grid = GridConfig(epsilons=plan.epsilons, speeds=plan.speeds, terrain="flat", episodes=cfg.episodes,
                       duration_s=cfg.duration_s, settle_s=cfg.settle_s, audio=True, surface=cfg.surface,

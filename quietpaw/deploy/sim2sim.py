@@ -136,7 +136,7 @@ class Sim2Sim:
         ix = go2.ModelIndex.of(self.model)
         self.qpos_adr, self.qvel_adr, self.act = ix.joints(c.joint_names)  # action order, by name
         self.index = ix
-        self.cost_cfg = cost_mod.acoustic_measure(cost_mod.CostConfig(**c.noise_cost))
+        self.cost_cfg = cost_mod.measured_with(cost_mod.CostConfig(**c.noise_cost))
         self.mass = float(self.model.body_subtreemass[self.model.body("base").id])
 
     def reset(self) -> None:
@@ -173,7 +173,7 @@ class Sim2Sim:
         contact = np.zeros((1, S, 4), dtype=bool)
         force, normal_force = np.zeros((1, S, 4)), np.zeros((1, S, 4))
         foot_vel, foot_pos = np.zeros((1, S, 4, 3)), np.zeros((1, S, 4, 3))
-        log = {k: [] for k in synth.empty_log_arrays(1, 1)}
+        log = {k: [] for k in synth.LOG_FIELDS}
         prev_contact, prev_vel = np.zeros((1, 4), dtype=bool), np.zeros((1, 4, 3))
         touch = ix.touch[0]  # the trunk's contact sensor
         rows, fell = [], False

@@ -32,12 +32,11 @@ from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, ru
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import check_kind
 from quietpaw.task.config import EnvConfig
-from quietpaw.task.cost import CostConfig
+from quietpaw.task.cost import CostConfig, measured_with
 from quietpaw.task.env import Go2Env
 
 DEFAULT_EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # SPEC §4
 DEFAULT_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25)  # SPEC §4, m/s
-CHECKPOINTS = RUN_CHECKPOINTS
 SUMMARY_NAME = "summary.json"
 TOP_FRACTION = 0.1  # impact_force_top10: mean of this top fraction of in-contact substep forces
 COLUMNS = (  # eval.csv, in this order
@@ -98,8 +97,8 @@ class GridConfig:
             raise ConfigError(f"duration_s = {self.duration_s!r}: expected a positive number of seconds")
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ConfigError(f"settle_s = {self.settle_s!r}: expected a number of seconds >= 0")
-        if self.checkpoint not in CHECKPOINTS:
-            raise ConfigError(f"checkpoint = {self.checkpoint!r}: expected one of {list(CHECKPOINTS)}")
+        if self.checkpoint not in RUN_CHECKPOINTS:
+            raise ConfigError(f"checkpoint = {self.checkpoint!r}: expected one of {list(RUN_CHECKPOINTS)}")
         get_surface(self.surface)
         if self.cost_form is not None:
             CostConfig(form=self.cost_form)
@@ -172,7 +171,7 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
         raise FileNotFoundError(f"run {path}: not a directory; expected a training run directory")
     ckpt = run_checkpoint(path, grid.checkpoint)
     if not ckpt.is_file():
-        others = [p.name for p in (path / f"{c}.pt" for c in CHECKPOINTS) if p.is_file()]
+        others = [p.name for p in (path / f"{c}.pt" for c in RUN_CHECKPOINTS) if p.is_file()]
         hint = f"it holds {', '.join(others)}: pick that with --checkpoint" if others else "train it first"
         raise FileNotFoundError(f"run {path}: no {ckpt.name} checkpoint; {hint}")
     try:
@@ -182,8 +181,8 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
     env = dataclasses.replace(policy.config.env.evaluation(), terrain=grid.terrain or policy.config.terrain)
     if grid.duration_s is not None:
         env.episode_length_s = grid.duration_s
-    if grid.cost_form is not None and grid.cost_form != env.cost.form:
-        env.cost = CostConfig(form=grid.cost_form)
+    if grid.cost_form is not None:
+        env.cost = measured_with(env.cost, grid.cost_form)
     if grid.settle_s >= env.episode_length_s:
         raise ConfigError(f"settle_s = {grid.settle_s:g} s: expected less than the episode length "
                           f"{env.episode_length_s:g} s of run {name}; lower --settle or raise --duration")

@@ -127,10 +127,11 @@ class CostConfig:
         return 10.0 ** (-self.delta_l_db * (1.0 - epsilon) / 10.0)
 
 
-def acoustic_measure(cfg: CostConfig) -> CostConfig:
-    """`cfg` if it is acoustic, else the default acoustic cost: what evaluation and the demo measure
-    noise with when a policy was trained on another form."""
-    return cfg if cfg.form == "acoustic" else CostConfig()
+def measured_with(cfg: CostConfig, form: str = "acoustic") -> CostConfig:
+    """`cfg` if it already is of `form`, else that form with its default constants: what evaluation,
+    the demo and sim-to-sim measure noise with when a policy was trained on another form (the
+    policy does not see the cost, so only the measurement changes)."""
+    return cfg if cfg.form == form else CostConfig(form=form)
 
 
 @dataclass
