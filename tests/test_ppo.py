@@ -6,7 +6,7 @@ import torch
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.conditioning import CONDITIONINGS
 from quietpaw.learn.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
-from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage
+from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
 from quietpaw.learn.storage import RolloutStorage, _gae
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.config import EnvConfig
@@ -23,6 +23,20 @@ def test_lagrangian_advantage_uses_each_environments_own_multiplier():
     for i in range(3):
         torch.testing.assert_close(adv[:, i], (a_r[:, i] - lam[i] * a_c[:, i]) / (1 + lam[i]))
     torch.testing.assert_close(adv[:, 0], a_r[:, 0])  # lambda 0: the reward advantage alone
+
+
+def test_the_multiplier_weighs_standardized_advantages_whatever_the_cost_scale():
+    """The cost's unit must not set the trade-off: scaling A_c by 100 leaves the update's
+    advantage unchanged, and at lambda 1 reward and cost weigh the same."""
+    gen = torch.Generator().manual_seed(1)
+    a_r, a_c = 0.05 * torch.randn(24, 8, generator=gen), torch.randn(24, 8, generator=gen)
+    lam = torch.full((8,), 1.0)
+    small = lagrangian_advantage(standardize(a_r), standardize(a_c), lam)
+    large = lagrangian_advantage(standardize(a_r), standardize(100.0 * a_c), lam)
+    torch.testing.assert_close(small, large)
+    weight_r = torch.corrcoef(torch.stack([small.flatten(), a_r.flatten()]))[0, 1]
+    weight_c = -torch.corrcoef(torch.stack([small.flatten(), a_c.flatten()]))[0, 1]
+    assert abs(weight_r - weight_c) < 0.1 and weight_r > 0.6  # equal shares; raw A_c would dominate
 
 
 def bandit_update(lagrange: list[float]) -> tuple[torch.Tensor, torch.Tensor]:

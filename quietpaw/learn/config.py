@@ -92,7 +92,7 @@ class LagrangeConfig:
     d_ema_alpha: float = 0.9  # EMA weight of the past for the D term's J
     cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
     lambda_init: float = 0.0  # initial multiplier (starts the integral term)
-    lambda_max: float = 10.0  # multiplier cap; also caps the integral (anti-windup)
+    lambda_max: float = 5.0  # multiplier cap (standardized advantages: the reward keeps 1/6); caps the integral
     # Per-step cost assumed forever after a fall (absorbing state). Without it a fall ends the
     # cost stream, so a heavily constrained env would learn that falling is quiet; a fall is
     # in fact the loudest event. A falling step's cost gets gamma * fall_cost / (1 - gamma).

@@ -7,9 +7,17 @@ Given one iteration's rollout and each environment's multiplier lambda_i:
     L_actor = (1/N) sum_i L^i  = the mean over all samples (every env has T)  eq. (9)
     L_critic(theta_f) = E[(V_f(s, eps) - J_f)^2], f in {r, c}                eq. (7)
 
-Loss minimized: -L_actor + value_coef (L_r + L_c) - entropy_coef H[pi]. The Lagrangian
-advantage is normalized over the whole batch before the epochs. Unconstrained methods
-(ppo, morl) pass lambda = 0, so A = A_r; their cost critic is still trained, for logging.
+Loss minimized: -L_actor + value_coef (L_r + L_c) - entropy_coef H[pi].
+
+Scales. A_r and A_c are each standardized over the whole batch (zero mean, unit std)
+before eq. (8), so lambda weighs the two objectives in the same units whatever the cost's
+scale: lambda 1 means equal weight, lambda_max 5 leaves the reward 1/6. Normalizing only
+the combined advantage (as before the acoustic cost) let the cost's raw scale set the
+trade-off: on the acoustic cost the per-step cost is ~6x the per-step reward and its
+advantages larger still, so a multiplier of 1.1 already made standing still the best
+answer at epsilon 0 (docs/training.md, "Advantage scales"). Unconstrained methods (ppo,
+morl) pass lambda = 0, so A = the standardized A_r, as before; their cost critic is still
+trained, for logging.
 Gradient norms are clipped per network (actor, reward critic, cost critic): cost returns
 are up to ~100x larger than reward returns, and one global clip would let the cost
 critic's gradient shrink the actor's step.
@@ -23,6 +31,11 @@ from torch import nn
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.config import PPOConfig
 from quietpaw.learn.storage import RolloutStorage
+
+
+def standardize(advantages: torch.Tensor) -> torch.Tensor:
+    """Zero mean, unit standard deviation over the whole batch."""
+    return (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
 
 def lagrangian_advantage(reward_advantages: torch.Tensor, cost_advantages: torch.Tensor,
@@ -55,8 +68,8 @@ class PPOLagrangian:
         """One PPO-Lagrangian update on `storage` (returns computed); lagrange: lambda_i [N].
         Returns the means over minibatches of the loss terms and diagnostics."""
         cfg, model = self.cfg, self.model
-        advantages = lagrangian_advantage(storage.reward_advantages, storage.cost_advantages, lagrange)
-        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        advantages = lagrangian_advantage(standardize(storage.reward_advantages),
+                                          standardize(storage.cost_advantages), lagrange)
 
         totals = dict.fromkeys(("surrogate_loss", "value_loss_reward", "value_loss_cost", "entropy",
                                 "kl", "clip_fraction"), 0.0)
