@@ -181,6 +181,39 @@ def test_operator_inputs_change_epsilon_and_velocity_within_limits(standing_poli
     assert ctrl.velocity[0] == pytest.approx(1.5)  # 0.75 + 1.0, clipped to max_vx
 
 
+def test_controller_with_a_governor_sets_epsilon_and_only_lowers_the_speed(standing_policy):
+    from quietpaw.config import ConfigError
+    from quietpaw.deploy.governor import GovernorConfig
+    from quietpaw.deploy.level_model import fit_level_model
+
+    policy = load_exported(standing_policy)
+    samples = [(e, v, 60 + 10 * e + 30 * np.log10(v)) for e in (0, 1) for v in (0.5, 1.5)]
+    floor = fit_level_model(samples, "hard", "test")
+    with pytest.raises(ConfigError, match="sets epsilon itself"):
+        BridgeConfig(epsilon=0.5, governor=GovernorConfig(60.0))
+    with pytest.raises(ConfigError, match="needs a live microphone"):  # refused before DDS opens
+        run_deploy(standing_policy, BridgeConfig(interface="lo", governor=GovernorConfig(60.0)), keyboard=False)
+    cfg = BridgeConfig(vx=1.0, governor=GovernorConfig(60.0, allow_slowdown=True), floor_calibration=floor,
+                       safety=SafetyConfig(ramp_s=0.1, stand_s=0.0))
+    ctrl = Go2Controller(policy, cfg)
+    q = policy.contract.default_joint_pos
+    for k in range(10):  # ramp, then the policy without a level yet: the feed-forward alone
+        ctrl.tick(_state(q, k * 0.02, k), k * 0.02, None)
+    assert ctrl.mode is Mode.POLICY and ctrl.epsilon == pytest.approx(0.0) and ctrl.commanded[0] == 1.0
+    for k in range(10, 160):  # 3 s far too loud
+        ctrl.tick(_state(q, k * 0.02, k), k * 0.02, 75.0)
+    assert ctrl.epsilon == 0.0 and cfg.governor.min_speed <= ctrl.commanded[0] < 0.5
+    assert ctrl.velocity[0] == 1.0  # the operator's command itself is untouched
+    ctrl.on_key("+", 3.2)
+    assert ctrl.governor.target_db == 61.0 and ctrl.epsilon == 0.0  # +/- move the target, not epsilon
+    for k in range(160, 700):  # silent: the speed comes back, then epsilon opens
+        ctrl.tick(_state(q, k * 0.02, k), k * 0.02, float("-inf"))
+    assert ctrl.commanded[0] == 1.0 and ctrl.epsilon == 1.0
+    roll = 0.9
+    ctrl.tick(_state(q, 14.0, 700, quat=(np.cos(roll / 2), np.sin(roll / 2), 0, 0)), 14.0, 50.0)
+    assert ctrl.mode is Mode.DAMPING  # the safety checks come first, governor or not
+
+
 def _break(directory: Path, tmp_path: Path, name: str, edit) -> Path:
     out = tmp_path / name
     shutil.copytree(directory, out)

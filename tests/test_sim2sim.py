@@ -2,6 +2,8 @@
 
 import csv
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +21,8 @@ from quietpaw.sim import go2
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 GO2_WEIGHT = 15.21 * 9.81  # N
+REPO = Path(__file__).resolve().parents[1]
+TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))
 
 
 @pytest.fixture(scope="module")
@@ -100,3 +104,55 @@ def test_cli_sim2sim_writes_the_csv(standing_policy, tmp_path, capsys):
     assert out.is_file() and "tracking error" in capsys.readouterr().out
     assert main(["sim2sim", str(standing_policy), "--epsilon-schedule", "0:2.0", "--csv", str(out)]) == 2
     assert "epsilon = 2.0" in capsys.readouterr().err
+
+
+def test_governor_on_a_silent_robot_opens_epsilon_and_logs_the_level(standing_policy, tmp_path, capsys):
+    from quietpaw.deploy.governor import GovernorConfig
+
+    cfg = Sim2SimConfig(duration_s=5.0, settle_s=0.5, db_window_s=0.5, governor=GovernorConfig(60.0))
+    result = Sim2Sim(load_exported(standing_policy), cfg).run()
+    log = result.columns()
+    heard = log["t"] >= 1.0  # settle + one window
+    assert np.isnan(log["level_db"][~heard]).all() and (log["level_db"][heard] == -np.inf).all()  # standing is silent
+    assert (log["target_db"] == 60.0).all() and log["epsilon"][-1] == 1.0  # as quiet as can be: epsilon fully open
+    assert np.diff(log["epsilon"]).max() <= 1.0 * 0.02 + 1e-9  # rate limited
+    assert not result.fell and not result.governor_events
+    out = tmp_path / "g.csv"
+    assert main(["sim2sim", str(standing_policy), "--duration", "2", "--settle", "0.5", "--db-target", "60",
+                 "--csv", str(out), "--plot", str(tmp_path / "g.png")]) == 0
+    assert (tmp_path / "g.png").stat().st_size > 0
+    for bad, message in ((["--db-target", "60", "--epsilon", "0.5"], "sets epsilon itself"),
+                         (["--allow-slowdown"], "--allow-slowdown needs --db-target"),
+                         (["--db-target", "60", "--floor-calibration", str(tmp_path / "none.json")], "does not exist"),
+                         (["--db-target", "60", "--surface", "ice"], "'ice' is not one of")):
+        assert main(["sim2sim", str(standing_policy), "--csv", str(out), *bad]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
+                    reason=f"no trained exported policy at {TRAINED} (set QUIETPAW_TRAINED_POLICY)")
+def test_calibrate_surface_then_govern_a_trained_policy(tmp_path, capsys):
+    import json
+
+    from quietpaw.deploy.level_model import LevelModel
+
+    floor = tmp_path / "rubber.json"
+    assert main(["calibrate-surface", str(TRAINED), "--surface", "rubber", "--out", str(floor), "--epsilons", "0", "1",
+                 "--speeds", "0.5", "1.0", "--measure", "1", "--settle", "1", "--db-window", "0.5"]) == 0
+    model = LevelModel.load(floor)
+    assert model.surface == "rubber" and len(model.samples) == 4
+    assert all(model.eps_slope(v) > 0 for v in (0.5, 1.0)) and model.level(0, 1.0) > model.level(0, 0.5)
+    target = model.level(0.0, 1.0) - 6.0  # below epsilon 0 at 1 m/s
+    args = ["sim2sim", str(TRAINED), "--surface", "rubber", "--duration", "5", "--settle", "1", "--db-window", "0.5",
+            "--db-target", f"{target:.2f}", "--floor-calibration", str(floor), "--csv", str(tmp_path / "u.csv")]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "unreachable" in out and "--allow-slowdown" in out
+    with open(tmp_path / "u.csv") as f:
+        rows = [r for r in csv.DictReader(f) if float(r["t"]) > 2.5]
+    assert all(float(r["epsilon"]) == 0.0 and float(r["vx_cmd"]) == 1.0 for r in rows)  # held at 0, no slowdown
+    assert float(rows[-1]["unreachable"]) == 1.0
+    assert main([*args, "--allow-slowdown", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert not summary["fell"] and summary["vx"] < 0.9  # slowed down instead

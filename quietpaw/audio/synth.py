@@ -299,17 +299,24 @@ def pulse_energy(impulse: np.ndarray, duration_s: np.ndarray, weighting: Weighti
     return np.square(impulse) * np.exp(np.interp(np.log(duration_s), log_tau, np.log(table)))
 
 
+def pulse_energies(log: ContactLog, surface: Surface | str = "hard", mic: MicConfig = MicConfig(),
+                   weighting: Weighting = "A") -> tuple[np.ndarray, np.ndarray]:
+    """Time (s from the log's start) and weighted sound exposure integral(p_w^2 dt) (Pa^2 s) at the mic of
+    every pulse of `log`, unordered."""
+    p = pulses(log, surface, mic)
+    return p.time_s, np.square(p.scale) * pulse_energy(p.impulse, p.duration_s, weighting)
+
+
 def level_timeline(log: ContactLog, surface: Surface | str = "hard", mic: MicConfig = MicConfig(),
                    weighting: Weighting = "A", ends_s: np.ndarray | None = None, window_s: float | None = None
                    ) -> np.ndarray | float:
     """L_eq (dB, background included) over the whole rollout, or over [t - window_s, t] for each t in ends_s."""
-    p = pulses(log, surface, mic)
-    energy = np.square(p.scale) * pulse_energy(p.impulse, p.duration_s, weighting)  # Pa^2 s per pulse
+    time_s, energy = pulse_energies(log, surface, mic, weighting)
     background = P_REF_PA**2 * 10.0 ** (mic.background_db / 10.0)
     if ends_s is None:
         return level_db(float(energy.sum()) / log.duration_s + background)
-    order = np.argsort(p.time_s)
-    times, cumulative = p.time_s[order], np.concatenate([[0.0], np.cumsum(energy[order])])
+    order = np.argsort(time_s)
+    times, cumulative = time_s[order], np.concatenate([[0.0], np.cumsum(energy[order])])
     ends = np.asarray(ends_s, dtype=np.float64)
     starts = np.maximum(ends - window_s, 0.0)
     inside = cumulative[np.searchsorted(times, ends, "left")] - cumulative[np.searchsorted(times, starts, "left")]

@@ -14,7 +14,7 @@ import sys
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
 COMMANDS = ("train", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio", "calibrate",
-            "bench")
+            "calibrate_surface", "bench")
 
 
 class Parser(argparse.ArgumentParser):

@@ -27,16 +27,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bg = p.add_mutually_exclusive_group()
     bg.add_argument("--background", metavar="FILE", help="recording of the background (ambient) noise alone")
     bg.add_argument("--background-segment", metavar="START:END", help="seconds of RECORDING with background only")
-    cal = p.add_mutually_exclusive_group()
-    cal.add_argument("--calibration-tone", metavar="FILE", help="recording of a reference calibrator tone")
-    cal.add_argument("--gain-db", type=float, metavar="G", help="pascals = samples * 10**(G/20)")
-    p.add_argument("--tone-db", type=float, metavar="DB", help="calibration tone level, dB SPL (default 94)")
+    add_calibration_arguments(p)
     p.add_argument("--window", type=float, default=0.1, metavar="S", help="timeline window, s (default 0.1)")
     p.add_argument("--weighting", choices=("Z", "A"), default="Z", help="frequency weighting (default Z: flat)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plot", metavar="OUT.png", help="draw the timeline to this image")
     p.add_argument("--simulate", metavar="OUT.wav", help="with a .npz RECORDING: write the simulated track")
-    p.add_argument("--surface", metavar="NAME", help="with a .npz RECORDING: hard, rubber or carpet (default hard)")
+    p.add_argument("--surface", metavar="NAME",
+                   help="with a .npz RECORDING: hard, wood, rubber or carpet (default hard)")
     p.set_defaults(func=run)
 
 
@@ -57,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         recording = load_audio(args.recording, args.channel)
         background = load_audio(args.background, args.channel) if args.background else None
         segment = parse_segment(args.background_segment) if args.background_segment else None
-        report = measure_spl(recording, _calibration(args), background, segment, config)
+        report = measure_spl(recording, calibration_from_args(args, args.channel), background, segment, config)
 
     for warning in report.warnings:
         print(f"quietpaw audio: warning: {warning}", file=sys.stderr)
@@ -92,14 +90,23 @@ def _check_paths(args: argparse.Namespace) -> None:
             check_output_file(path, option)
 
 
-def _calibration(args: argparse.Namespace) -> Calibration:
+def add_calibration_arguments(p: argparse.ArgumentParser) -> None:
+    """--calibration-tone / --gain-db and --tone-db: how samples become pascals (also `quietpaw deploy --mic`)."""
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument("--calibration-tone", metavar="FILE", help="recording of a reference calibrator tone")
+    cal.add_argument("--gain-db", type=float, metavar="G", help="pascals = samples * 10**(G/20)")
+    p.add_argument("--tone-db", type=float, metavar="DB", help="calibration tone level, dB SPL (default 94)")
+
+
+def calibration_from_args(args: argparse.Namespace, channel: int | None) -> Calibration:
+    """The calibration the options of `add_calibration_arguments` name (channel: of a multi-channel tone file)."""
     from quietpaw.audio.spl import Calibration, load_audio
 
     if args.tone_db is not None and not args.calibration_tone:
         raise ValueError("--tone-db needs --calibration-tone FILE")
     if args.calibration_tone:
         tone_db = 94.0 if args.tone_db is None else args.tone_db
-        return Calibration.from_tone(load_audio(args.calibration_tone, args.channel), tone_db)
+        return Calibration.from_tone(load_audio(args.calibration_tone, channel), tone_db)
     if args.gain_db is not None:
         return Calibration.from_gain_db(args.gain_db)
     return Calibration()

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from quietpaw.cli.audio import add_calibration_arguments
+from quietpaw.cli.governor_args import add_governor_arguments, governor_options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -24,6 +27,15 @@ def register(subparsers) -> None:
                    help="seconds the sport mode gets to lie down before it is released (default: 3)")
     p.add_argument("--log", metavar="PATH", help="write a CSV log of the control loop")
     p.add_argument("--no-keyboard", action="store_true", help="do not read keys from the terminal")
+    add_governor_arguments(p)
+    m = p.add_argument_group("live microphone (the governor's level; logged without --db-target)")
+    m.add_argument("--mic", metavar="DEVICE", help="input device name or index (pip install -e .[mic]), or a "
+                                                   "WAV/FLAC file played in real time as a virtual microphone")
+    m.add_argument("--mic-rate", type=float, default=44100.0, metavar="HZ", help="sample rate (default: 44100)")
+    m.add_argument("--mic-channel", type=int, metavar="N", help="input channel, 0-based (default: 0)")
+    m.add_argument("--background", type=float, default=3.0, metavar="S",
+                   help="seconds of background measured at start, before the robot moves (default: 3)")
+    add_calibration_arguments(m)
     p.set_defaults(func=run)
 
 
@@ -34,19 +46,42 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.deploy.go2_bridge import BridgeConfig, BridgeError, run_deploy
     from quietpaw.deploy.safety import SafetyConfig
 
+    governor, floor = governor_options(args)
     cfg = BridgeConfig(interface=args.interface, domain_id=args.domain_id, epsilon=args.epsilon, vx=args.vx,
                        max_vx=args.max_vx, duration_s=args.duration, stand_down_s=args.stand_down,
-                       safety=SafetyConfig(ramp_s=args.ramp))
+                       safety=SafetyConfig(ramp_s=args.ramp), governor=governor, floor_calibration=floor)
     if args.log:
         check_output_file(args.log, "--log")  # before the robot moves, not after the run
+    mic = _microphone(args)
     try:
-        result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard)
+        result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard, mic=mic)
     except BridgeError as exc:
         print(f"quietpaw deploy: {exc}", file=sys.stderr)
         return 1
     if args.log:
         result.write_log(args.log)
+    if args.plot:
+        from quietpaw.deploy.governor_plot import plot_governed
+
+        plot_governed(result.columns(), args.plot, f"deploy {args.dir}" + (
+            "" if governor is None else f", target {governor.target_db:g} dB(A)"))
     for t, mode, why in result.events:
         print(f"{t:8.2f} s  {mode:8s} {why}")
     print(f"{result.commands_sent} commands sent; robot left in damping ({result.final_reason})")
     return 0 if result.final_reason in ("end of run", "operator interrupt (Ctrl-C)") else 1
+
+
+def _microphone(args: argparse.Namespace):
+    """The LiveMic the --mic options name, or None; calibration options without --mic are refused."""
+    from quietpaw.audio.live_mic import LiveMic, LiveMicConfig, open_input
+    from quietpaw.cli.audio import calibration_from_args
+
+    if args.mic is None:
+        given = [o for o, v in (("--calibration-tone", args.calibration_tone), ("--gain-db", args.gain_db),
+                                ("--tone-db", args.tone_db), ("--mic-channel", args.mic_channel)) if v is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)} {'needs' if len(given) == 1 else 'need'} --mic")
+        return None
+    calibration = calibration_from_args(args, args.mic_channel)
+    cfg = LiveMicConfig(window_s=args.db_window, background_s=args.background)
+    return LiveMic(open_input(args.mic, args.mic_rate, args.mic_channel), calibration, cfg)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from quietpaw.cli.governor_args import add_governor_arguments, governor_options, print_governor_events
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -31,6 +33,9 @@ def register(subparsers) -> None:
                         "full model, as a markdown table")
     p.add_argument("--report", metavar="PATH", help="with --compare: also write the table to PATH")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--surface", default="hard", metavar="NAME",
+                   help="floor the simulated microphone hears: hard, wood, rubber or carpet (default: hard)")
+    add_governor_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -43,6 +48,9 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.report, "--report")
     elif not args.compare:
         check_output_file(args.csv, "--csv")
+    governor, floor = governor_options(args)
+    if args.compare and (governor is not None or args.plot):
+        raise ValueError("--db-target and --plot do not apply to --compare")
     policy = load_exported(args.dir)
     if args.compare:
         rows = s2s.transfer_table(policy, vx=args.vx, duration_s=args.duration, physics_dt=args.physics_dt,
@@ -56,15 +64,23 @@ def run(args: argparse.Namespace) -> int:
                 for name, text in (("epsilon_schedule", args.epsilon_schedule), ("vx_schedule", args.vx_schedule))}
     cfg = s2s.Sim2SimConfig(scene=args.scene, physics_dt=args.physics_dt, duration_s=args.duration,
                             settle_s=args.settle, vx=args.vx, vy=args.vy, yaw_rate=args.yaw_rate, epsilon=args.epsilon,
-                            **schedule)
+                            surface=args.surface, db_window_s=args.db_window, governor=governor,
+                            floor_calibration=floor, **schedule)
     result = s2s.run_sim2sim(policy, cfg, viewer=args.viewer)
     result.write_csv(args.csv)
+    if args.plot:
+        from quietpaw.deploy.governor_plot import plot_governed
+
+        target = "" if governor is None else f", target {governor.target_db:g} dB(A)"
+        plot_governed(result.columns(), args.plot, f"sim2sim {policy.directory.name} on {args.surface}{target}")
     if args.json:
-        print(json.dumps(result.summary))
+        events = {"governor_events": result.governor_events} if governor is not None else {}
+        print(json.dumps({**result.summary, **events}))
     else:
         s = result.summary
         print(f"{args.csv}: {s['duration_s']:.2f} s{' (fell)' if result.fell else ''}, tracking error "
               f"{s['tracking_error']:.3f} m/s, mean vx {s['vx']:.3f} m/s, normalized cost {s['cost']:.3f} "
               f"({s['cost_db']:.1f} dB re E_ref), mic {s['db_a']:.1f} dB(A), touchdowns {s['touchdown_speed']:.2f} m/s "
               f"at {s['cadence']:.1f} steps/s")
+        print_governor_events(result.governor_events)
     return 0

@@ -1,1 +1,1 @@
-"""Deployment (paper Sec. IV-D): ONNX export, sim-to-sim, the Unitree Go2 bridge."""
+"""Deployment (paper Sec. IV-D): ONNX export, sim-to-sim, the Unitree Go2 bridge, the noise governor."""

@@ -19,6 +19,12 @@ a/d vy +-0.1 m/s, q/e yaw rate +-0.2 rad/s, x zero), plus the remote's sticks (l
 forward vx, sideways vy; right stick sideways: yaw rate; full deflection = max_vx, max_vy,
 max_yaw_rate), clipped to those maxima. Epsilon: keys +/- and the remote's up/down pad, by
 epsilon_step, clamped to the policy's range.
+
+With a dB target (`BridgeConfig.governor`) and a live microphone (`quietpaw.audio.live_mic`), the
+noise governor (`quietpaw.deploy.governor`) sets epsilon while the policy runs, and may lower the
+linear speed (never raise it above the operator's); the +/- keys and the pad then move the target
+by TARGET_STEP_DB. The microphone is opened and its background measured before DDS opens, so a bad
+device never sends a command; every safety check above stays as it is.
 """
 
 from __future__ import annotations
@@ -39,9 +45,12 @@ import numpy as np
 from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPolicy, Measured, PolicyOutputError,
                                      check_go2_bounds, load_exported, projected_gravity)
+from quietpaw.deploy.governor import GovernorConfig, governor_for
+from quietpaw.deploy.level_model import LevelModel
 from quietpaw.deploy.safety import JointCommand, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
 if TYPE_CHECKING:
+    from quietpaw.audio.live_mic import LiveMic
     from quietpaw.deploy.go2_msgs import Remote  # needs cyclonedds, imported where DDS is used
 
 
@@ -63,6 +72,8 @@ class BridgeConfig:
     state_timeout_s: wait this long for the first rt/lowstate (s).
     rpc_timeout_s: wait this long for each motion-switcher / sport answer (s).
     stand_down_s: time the sport mode is given to lie the robot down before it is released (s).
+    governor: hold a dB(A) target with the live microphone (None: epsilon as given).
+    floor_calibration: the governor's floor model; None: `governor.prior_model`.
     """
 
     interface: str = "eth0"
@@ -80,6 +91,8 @@ class BridgeConfig:
     rpc_timeout_s: float = 2.0
     stand_down_s: float = 3.0
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    governor: GovernorConfig | None = None
+    floor_calibration: LevelModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate"):
@@ -98,6 +111,10 @@ class BridgeConfig:
                 raise ConfigError(f"{name} = {getattr(self, name)}: expected a time > 0 s")
         if not 0 <= self.stand_down_s < math.inf:
             raise ConfigError(f"stand_down_s = {self.stand_down_s}: expected a time >= 0 s")
+        if self.governor is not None and self.epsilon is not None:
+            raise ConfigError("a dB target sets epsilon itself: give no start epsilon with it")
+        if self.floor_calibration is not None and self.governor is None:
+            raise ConfigError("a floor calibration is for the governor: give a dB target with it")
 
 
 class Mode(str, enum.Enum):
@@ -121,6 +138,7 @@ class RobotState:
 
 
 STICK_DEADZONE = 0.05  # stick deflections below this are read as zero (a resting stick is not exactly 0)
+TARGET_STEP_DB = 1.0  # with a governor, +/- and the pad move the dB target by this
 KEY_STEPS = {"w": (0, 0.1), "s": (0, -0.1), "a": (1, 0.1), "d": (1, -0.1), "q": (2, 0.2), "e": (2, -0.2)}
 
 
@@ -135,6 +153,9 @@ class Go2Controller:
                                 "provide; deploy a policy without it")
         self.policy, self.cfg, self.contract = policy, cfg, c
         self.epsilon = c.check_epsilon(cfg.epsilon)
+        self.governor = None if cfg.governor is None else governor_for(cfg.governor, cfg.floor_calibration, c)
+        self.level_db: float | None = None  # the newest level the governor was given, dB(A)
+        self.commanded = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])  # what the policy was last asked for
         self.base_velocity = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])
         self.stick_velocity = np.zeros(3)
         self.max_velocity = np.array([cfg.max_vx, cfg.max_vy, cfg.max_yaw_rate])
@@ -160,9 +181,12 @@ class Go2Controller:
         self.mode, self.reason, self._mode_start = mode, reason, now
         self.events.append((now, mode.value, reason))
 
-    def _step_epsilon(self, delta: float) -> None:
-        if self.epsilon is not None:
-            self.epsilon = self.contract.clamp_epsilon(self.epsilon + delta)
+    def _step_epsilon(self, sign: int) -> None:
+        """+1 / -1: epsilon by epsilon_step, or with a governor its target by TARGET_STEP_DB."""
+        if self.governor is not None:
+            self.governor.target_db += sign * TARGET_STEP_DB
+        elif self.epsilon is not None:
+            self.epsilon = self.contract.clamp_epsilon(self.epsilon + sign * self.cfg.epsilon_step)
 
     def on_key(self, key: str, now: float) -> None:
         """A key from the keyboard (see the module docstring)."""
@@ -175,9 +199,9 @@ class Go2Controller:
         elif key == "x":
             self.base_velocity[:] = 0.0
         elif key in ("+", "="):
-            self._step_epsilon(self.cfg.epsilon_step)
+            self._step_epsilon(1)
         elif key == "-":
-            self._step_epsilon(-self.cfg.epsilon_step)
+            self._step_epsilon(-1)
 
     def on_remote(self, remote, now: float) -> None:
         """The wireless remote's sticks (dead zone STICK_DEADZONE) and keys (pressed edges for the pad)."""
@@ -188,12 +212,26 @@ class Go2Controller:
         if {"L2", "B"} <= remote.keys:
             self.damp(now, "operator stop (remote L2+B)")
         if "up" in pressed:
-            self._step_epsilon(self.cfg.epsilon_step)
+            self._step_epsilon(1)
         if "down" in pressed:
-            self._step_epsilon(-self.cfg.epsilon_step)
+            self._step_epsilon(-1)
 
-    def tick(self, state: RobotState, now: float) -> JointCommand:
-        """The command for this control period, given the newest state."""
+    def _govern(self, now: float, level_db: float | None) -> np.ndarray:
+        """The velocity command for the policy; with a governor, epsilon set and the speed possibly lowered."""
+        velocity = self.velocity
+        self.level_db = level_db
+        if self.governor is not None:
+            speed = float(np.hypot(velocity[0], velocity[1]))
+            out = self.governor.update(now, level_db, speed)
+            self.epsilon = self.contract.clamp_epsilon(out.epsilon)
+            if speed > 0:
+                velocity[:2] *= out.speed / speed
+        self.commanded = velocity
+        return velocity
+
+    def tick(self, state: RobotState, now: float, level_db: float | None = None) -> JointCommand:
+        """The command for this control period, given the newest state and, for a governor, the newest
+        footstep level (dB(A); None: none yet)."""
         c, safety = self.contract, self.cfg.safety
         self.watchdog.feed(state.tick, state.received)
         self.on_remote(state.remote, now)
@@ -223,7 +261,8 @@ class Go2Controller:
         else:
             measured = Measured(state.q, state.dq, state.gyro, gravity)
             try:
-                targets = self.policy.step(elapsed, measured, c.command(*self.velocity), self.epsilon)
+                velocity = self._govern(now, level_db)
+                targets = self.policy.step(elapsed, measured, c.command(*velocity), self.epsilon)
             except PolicyOutputError as exc:
                 self.damp(now, str(exc))
                 return JointCommand.damping(np.nan_to_num(state.q), safety.damping_kd)
@@ -389,7 +428,8 @@ class KeyboardReader:
             self._saved = None
 
 
-LOG_COLUMNS = ("t", "mode", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "tilt", "state_age_ms")
+LOG_COLUMNS = ("t", "mode", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "tilt", "state_age_ms", "vx_request",
+               "level_db", "target_db", "unreachable")
 
 
 @dataclass
@@ -398,9 +438,28 @@ class DeployResult:
     commands_sent: int
     final_reason: str
     log: list[tuple]
+    governor_events: list[tuple[float, str]] = field(default_factory=list)  # (time since loop start s, what)
 
     def write_log(self, path: str | os.PathLike) -> None:
         save_csv(path, LOG_COLUMNS, self.log)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The numeric log columns as arrays (NaN where a row has no value), for `governor_plot`."""
+        numeric = [i for i, name in enumerate(LOG_COLUMNS) if name != "mode"]
+        return {LOG_COLUMNS[i]: np.array([float(row[i]) if row[i] != "" else np.nan for row in self.log])
+                for i in numeric}
+
+
+def _log_row(controller: Go2Controller, t: float, now: float) -> tuple[str, ...]:
+    """One LOG_COLUMNS row; the commanded velocity is the governed one while the policy runs."""
+    v = controller.commanded if controller.mode is Mode.POLICY else controller.velocity
+    number = lambda x, fmt=".3f": "" if x is None else format(x, fmt)  # noqa: E731
+    governor = controller.governor
+    return (f"{t:.3f}", controller.mode.value, number(controller.epsilon), *(f"{x:.3f}" for x in v),
+            f"{controller.last_tilt:.3f}", f"{controller.watchdog.age(now) * 1e3:.1f}",
+            f"{controller.velocity[0]:.3f}", number(controller.level_db, ".2f"),
+            number(None if governor is None else governor.target_db, ".2f"),
+            "" if governor is None else str(int(governor.unreachable)))
 
 
 def _send_damping(link: DdsLink, controller: Go2Controller, seconds: float, dt: float) -> None:
@@ -416,15 +475,36 @@ def _send_damping(link: DdsLink, controller: Go2Controller, seconds: float, dt: 
             continue
 
 
-def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool = True) -> DeployResult:
+def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool = True,
+               mic: LiveMic | None = None) -> DeployResult:
     """Check the exported policy and the inputs, then run it on the robot until cfg.duration_s,
-    a fault or Ctrl-C; the robot is left in damping in every case."""
-    policy = load_exported(directory)
-    controller = Go2Controller(policy, cfg)  # validates epsilon and the observation before DDS opens
+    a fault or Ctrl-C; the robot is left in damping in every case. `mic`: the level source of
+    cfg.governor (needed with one), or only logged without; it is started (the background measured)
+    before DDS opens, and closed at the end."""
+    try:
+        policy = load_exported(directory)
+        controller = Go2Controller(policy, cfg)  # validates epsilon and the observation before DDS opens
+        if cfg.governor is not None and mic is None:
+            raise ConfigError("a dB target needs a live microphone (--mic)")
+        if mic is not None:
+            background = mic.start()
+            heard = "digital silence" if background is None else f"{background:.1f} dB(A)"
+            print(f"{mic.source.source}: background {heard} over {mic.cfg.background_s:g} s", flush=True)
+        return _control(policy, controller, cfg, keyboard, mic)
+    finally:
+        if mic is not None:
+            mic.close()
+
+
+def _control(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfig, keyboard: bool,
+             mic: LiveMic | None) -> DeployResult:
+    """DDS opened, sport mode released, the control loop, damping at the end (see run_deploy)."""
     dt = policy.contract.control_dt
     link = DdsLink(cfg.domain_id, cfg.interface, policy.contract.joint_names)
     keys = None
     log: list[tuple] = []
+    heard_policy = False  # the microphone's window restarts when the policy takes over
+    reported = 0  # governor events printed
     try:
         link.wait_state(cfg.state_timeout_s)
         link.release_sport_mode(cfg.stand_down_s, cfg.rpc_timeout_s)
@@ -436,11 +516,18 @@ def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool =
                 for key in keys.pending() if keys else ():
                     controller.on_key(key, now)
                 state = link.poll_state()
-                link.send(controller.tick(state, now))
-                v = controller.velocity
-                eps = "" if controller.epsilon is None else f"{controller.epsilon:.3f}"
-                log.append((f"{now - start:.3f}", controller.mode.value, eps, *(f"{x:.3f}" for x in v),
-                            f"{controller.last_tilt:.3f}", f"{controller.watchdog.age(now) * 1e3:.1f}"))
+                level = None
+                if mic is not None and controller.mode is Mode.POLICY:
+                    if not heard_policy:
+                        mic.restart(now)
+                        heard_policy = True
+                    level = mic.level_db(now)
+                link.send(controller.tick(state, now, level))
+                log.append(_log_row(controller, now - start, now))
+                if controller.governor is not None and len(controller.governor.events) > reported:
+                    for t, what in controller.governor.events[reported:]:  # the operator hears it at once
+                        print(f"{t - start:8.2f} s  governor: {what}", flush=True)
+                    reported = len(controller.governor.events)
                 if controller.mode is Mode.DAMPING and controller.reason.startswith("stale"):
                     break
                 if cfg.duration_s is not None and now - start >= cfg.duration_s:
@@ -460,7 +547,8 @@ def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool =
             raise
         _send_damping(link, controller, cfg.safety.exit_damping_s, dt)
         events = [(t - start, mode, why) for t, mode, why in controller.events]
-        return DeployResult(events, link.sent, controller.reason, log)
+        spoken = [] if controller.governor is None else [(t - start, what) for t, what in controller.governor.events]
+        return DeployResult(events, link.sent, controller.reason, log, spoken)
     finally:
         if keys is not None:
             keys.close()

@@ -7,7 +7,9 @@ The model is the project's (`go2.build_spec`, actuators made torque motors by
 with the policy's gains, as the robot's motor drivers do, and the policy runs at the contract's
 control period. The noise is measured from every physics step with the acoustic cost
 (`quietpaw.task.cost`, constants from policy.json; the default acoustic constants for a policy
-exported with another form) and the simulated microphone (`quietpaw.audio.synth`). One CSV row
+exported with another form) and the simulated microphone (`quietpaw.audio.synth`, on the floor
+`surface`), which also gives the sliding-window level every policy step (`SimulatedMic`). With a
+governor (`quietpaw.deploy.governor`) that level sets epsilon and may lower the speed. One CSV row
 per policy step; the summary holds c_hat, its dB level, the microphone's dB(A), the mean normal
 touchdown speed, the cadence and the peak contact force.
 """
@@ -23,15 +25,21 @@ import mujoco
 import numpy as np
 
 from quietpaw.audio import synth
+from quietpaw.audio.level_source import SimulatedMic, check_window
 from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy, Measured, projected_gravity
+from quietpaw.deploy.governor import Governor, GovernorConfig, governor_for
+from quietpaw.deploy.level_model import LevelModel
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
 
 FEET = go2.FEET
 CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")
                + tuple(f"force_{f}" for f in FEET) + tuple(f"touchdown_{f}" for f in FEET)
-               + ("cost", "tracking_error"))  # touchdown_*: normal touchdown speed (m/s); cost: c_t of the step
+               + ("cost", "tracking_error", "level_db", "target_db", "vx_request", "unreachable"))
+# touchdown_*: normal touchdown speed (m/s); cost: c_t of the step; level_db: the mic over the last db_window_s
+# (dB(A), footsteps only; NaN before settle_s + db_window_s); target_db, unreachable (0/1): the governor's (NaN
+# without one); vx_request: the operator's vx, which the governor may lower to vx_cmd
 Schedule = tuple[tuple[float, float], ...]
 
 
@@ -66,6 +74,10 @@ class Sim2SimConfig:
     epsilon_schedule / vx_schedule: (time s, value) events that set epsilon / vx while running.
     max_tilt: the run stops as a fall when the trunk leans more than this (rad).
     init_height: trunk height at the start (m); the robot drops onto its feet in the default pose.
+    surface: the floor the simulated microphone hears (`synth.SURFACES`; acoustics only, the physics
+        floor is the model's).  db_window_s: the microphone's sliding window (s); it listens from settle_s.
+    governor: hold a dB(A) target by setting epsilon (None: epsilon as given).  floor_calibration: the
+        governor's floor model (`quietpaw calibrate-surface`); None: `governor.prior_model`.
     """
 
     scene: str = "full"
@@ -80,8 +92,18 @@ class Sim2SimConfig:
     vx_schedule: Schedule = ()
     max_tilt: float = 1.0
     init_height: float = 0.34
+    surface: str = "hard"
+    db_window_s: float = 1.0
+    governor: GovernorConfig | None = None
+    floor_calibration: LevelModel | None = None
 
     def __post_init__(self) -> None:
+        synth.get_surface(self.surface)
+        check_window(self.db_window_s)
+        if self.governor is not None and (self.epsilon is not None or self.epsilon_schedule):
+            raise ConfigError("a dB target sets epsilon itself: give no epsilon or epsilon schedule with it")
+        if self.floor_calibration is not None and self.governor is None:
+            raise ConfigError("a floor calibration is for the governor: give a dB target with it")
         if not 0 < self.physics_dt < math.inf:  # the whole-multiple rule of Sim2Sim bounds it from above
             raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step > 0 s")
         if not 0 < self.duration_s < math.inf:
@@ -113,9 +135,15 @@ class Sim2SimResult:
     rows: list[tuple[float, ...]]  # one per policy step, CSV_COLUMNS
     fell: bool
     summary: dict[str, float]
+    governor_events: list[tuple[float, str]] = field(default_factory=list)  # (t s, what the governor reported)
 
     def write_csv(self, path: str | os.PathLike) -> None:
         save_csv(path, CSV_COLUMNS, ([f"{v:.6g}" for v in row] for row in self.rows))
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The rows as one array per CSV column."""
+        a = np.array(self.rows, dtype=np.float64).reshape(-1, len(CSV_COLUMNS))
+        return {name: a[:, i] for i, name in enumerate(CSV_COLUMNS)}
 
 
 class Sim2Sim:
@@ -138,6 +166,12 @@ class Sim2Sim:
         self.index = ix
         self.cost_cfg = cost_mod.measured_with(cost_mod.CostConfig(**c.noise_cost))
         self.mass = float(self.model.body_subtreemass[self.model.body("base").id])
+        self.governor()  # a policy without an epsilon input is refused here, before the run
+
+    def governor(self) -> Governor | None:
+        """A fresh governor for one run, or None."""
+        cfg = self.cfg
+        return None if cfg.governor is None else governor_for(cfg.governor, cfg.floor_calibration, self.policy.contract)
 
     def reset(self) -> None:
         m, d, c = self.model, self.data, self.policy.contract
@@ -176,14 +210,24 @@ class Sim2Sim:
         log = {k: [] for k in synth.LOG_FIELDS}
         prev_contact, prev_vel = np.zeros((1, 4), dtype=bool), np.zeros((1, 4, 3))
         touch = ix.touch[0]  # the trunk's contact sensor
+        mic, governor = SimulatedMic(cfg.db_window_s, cfg.surface), self.governor()
+        mic.restart(cfg.settle_s)
+        level, target, unreachable = None, math.nan, math.nan
         rows, fell = [], False
         for k in range(int(round(cfg.duration_s / c.control_dt))):
             t = k * c.control_dt
             while live.events and live.events[0][0] <= t + 1e-9:
                 _, name, value = live.events.pop(0)
                 setattr(live, name, value)
-            command = c.command(live.vx, live.vy, live.yaw_rate)
-            targets = self.policy.step(t, self.measure(), command, live.epsilon)
+            epsilon, vx, vy = live.epsilon, live.vx, live.vy
+            if governor is not None:
+                speed = math.hypot(live.vx, live.vy)
+                out = governor.update(t, level, speed)
+                scale = out.speed / speed if speed > 0 else 1.0
+                epsilon, vx, vy = out.epsilon, live.vx * scale, live.vy * scale
+                target, unreachable = governor.target_db, float(out.unreachable)
+            command = c.command(vx, vy, live.yaw_rate)
+            targets = self.policy.step(t, self.measure(), command, epsilon)
             trunk_touch = False
             for s in range(S):
                 q, qd = d.qpos[self.qpos_adr], d.qvel[self.qvel_adr]
@@ -199,21 +243,26 @@ class Sim2Sim:
             step_cost = float(cost_mod.step_cost(self.cost_cfg, events, contact, force, m.opt.timestep)[0][0])
             prev_contact, prev_vel = contact[:, -1].copy(), foot_vel[:, -1].copy()
             base = np.broadcast_to(d.qpos[0:3], (1, S, 3))
-            for key, value in synth.step_log_arrays(events, foot_pos, base).items():
-                log[key].append(value[0].copy())
+            step_log = {key: value[0].copy() for key, value in synth.step_log_arrays(events, foot_pos, base).items()}
+            for key, value in step_log.items():
+                log[key].append(value)
+            mic.hear(t, m.opt.timestep, step_log)
+            level = mic.level_db(t + c.control_dt)
             meas = self.measure()
             tilt = float(np.arccos(np.clip(-meas.projected_gravity[2], -1.0, 1.0)))
-            tracking = float(np.hypot(live.vx - meas.base_lin_vel[0], live.vy - meas.base_lin_vel[1]))
-            rows.append((t + c.control_dt, np.nan if live.epsilon is None else live.epsilon, live.vx, live.vy,
+            tracking = float(np.hypot(vx - meas.base_lin_vel[0], vy - meas.base_lin_vel[1]))
+            rows.append((t + c.control_dt, np.nan if epsilon is None else epsilon, vx, vy,
                          live.yaw_rate, *meas.base_lin_vel[:2], meas.base_ang_vel[2], float(d.qpos[2]), tilt,
-                         *force[0].max(axis=0), *events.normal_speed[0].max(axis=0), step_cost, tracking))
+                         *force[0].max(axis=0), *events.normal_speed[0].max(axis=0), step_cost, tracking,
+                         np.nan if level is None else level, target, live.vx, unreachable))
             if on_step is not None:
                 on_step(t + c.control_dt)
             if tilt > cfg.max_tilt or trunk_touch:
                 fell = True
                 break
         contact_log = synth.ContactLog(m.opt.timestep, **{k: np.concatenate(v) for k, v in log.items()})
-        return Sim2SimResult(rows, fell, self._summary(rows, fell, contact_log))
+        return Sim2SimResult(rows, fell, self._summary(rows, fell, contact_log),
+                             [] if governor is None else governor.events)
 
     def _summary(self, rows, fell: bool, log: synth.ContactLog) -> dict[str, float]:
         """Means over the run (tracking and speed after settle_s); the noise over the settled part."""
@@ -229,7 +278,8 @@ class Sim2Sim:
         forces = a[:, [col[f"force_{f}"] for f in FEET]]
         return {"duration_s": float(a[-1, col["t"]]), "fell": float(fell),
                 "cost": float(self.cost_cfg.normalized(mean_cost)), "cost_db": float(self.cost_cfg.db_re_ref(mean_cost)),
-                "db_a": synth.db_proxy(quiet), "touchdown_speed": touchdown_speed, "cadence": cadence,
+                "db_a": synth.db_proxy(quiet, self.cfg.surface), "touchdown_speed": touchdown_speed,
+                "cadence": cadence,
                 "peak_force": float(forces.max()), "tracking_error": mean("tracking_error"), "vx": mean("vx"),
                 "base_height": mean("base_height")}
 
