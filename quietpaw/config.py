@@ -3,7 +3,9 @@
 Every config in QuietPaw is a (nested) dataclass with documented units and defaults.
 `to_dict` / `from_dict` round-trip them through plain JSON types; `from_dict` rejects
 unknown keys and wrong types with a message naming the offending field, so a config
-saved with a run can always be reloaded exactly, and a typo never passes silently.
+saved with a run can always be reloaded exactly, and a typo never passes silently. A
+dataclass whose saved form changed defines a static `upgrade(data) -> data` that maps an
+older saved dict to its current fields; `from_dict` applies it first.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ def from_dict(cls: type[T], data: dict, path: str = "") -> T:
     """Build dataclass `cls` from `data`, recursively; unknown keys raise ConfigError."""
     if not isinstance(data, dict):
         raise ConfigError(f"{path or cls.__name__}: expected a mapping, got {data!r}")
+    if hasattr(cls, "upgrade"):
+        data = cls.upgrade(data)
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)

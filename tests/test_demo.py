@@ -1,5 +1,6 @@
 """`quietpaw demo` and `quietpaw play`: valid demo outputs, a consistent noise meter, rendered frames, live keys."""
 
+import dataclasses
 import json
 import math
 import os
@@ -265,6 +266,22 @@ def test_play_runs_an_exported_policy_like_its_checkpoint(cncp, tmp_path):
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(ContractError, match="kp"):
         load_play_policy(tmp_path / "export")
+
+
+def test_an_export_for_another_environment_is_named_by_its_field(cncp, tmp_path):
+    """`exported_env` checks every field the export writes from the environment (`env_contract`)."""
+    from quietpaw.demo.policies import exported_env
+    from quietpaw.deploy.contract import ContractError, load_exported
+    from quietpaw.deploy.export import export_run
+
+    export_run(cncp, tmp_path / "export", "last")
+    contract = load_exported(tmp_path / "export").contract
+    exported_env(contract, tmp_path / "export")  # the training environment's own export fits
+    for field, value in (("action_scale", np.full(12, 0.25)), ("command_defaults", np.zeros(10)),
+                         ("control_dt", 0.01), ("joint_names", tuple(reversed(contract.joint_names))),
+                         ("observation", (("gravity", 3), *contract.observation[1:]))):
+        with pytest.raises(ContractError, match=f"{field} = .* differs from the training environment's"):
+            exported_env(dataclasses.replace(contract, **{field: value}), tmp_path / "export")
 
 
 def test_quieter_verdict_compares_what_the_table_shows():

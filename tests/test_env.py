@@ -199,3 +199,36 @@ def test_command_curriculum_widens_only_after_good_tracking():
     for _ in range(20):
         sampler.record_episodes(np.ones(4))
     assert sampler.vx_range == cc.vx  # never beyond the configured range
+
+
+def test_env_config_gives_the_action_mapping_and_command_defaults_the_export_writes():
+    from quietpaw.deploy.export import env_contract
+
+    cfg = EnvConfig(action_scale=0.3, hip_scale=0.5)
+    hips = [i for i, n in enumerate(go2.JOINT_NAMES) if n.endswith("_hip_joint")]
+    assert np.allclose(cfg.joint_action_scale[hips], 0.15) and np.allclose(np.delete(cfg.joint_action_scale, hips), 0.3)
+    env = Go2Env(cfg, 2, num_threads=1)
+    try:
+        assert np.array_equal(env.action_scale, cfg.joint_action_scale)
+        env.fix_commands(0.0)
+        assert np.array_equal(env.commands[0], cfg.command_defaults)  # standing still, mid-range gait
+    finally:
+        env.close()
+    fixed = env_contract(cfg)
+    assert fixed["action_scale"] == cfg.joint_action_scale.tolist()
+    assert fixed["command_defaults"] == cfg.command_defaults.tolist() and fixed["control_dt"] == cfg.policy_dt
+
+
+def test_kinematics_of_a_tilted_moving_trunk():
+    from quietpaw.task.kinematics import Kinematics, feet_in_yaw_frame
+
+    half = np.pi / 4  # 90 degrees of yaw, then the trunk 0.3 m above a flat ground at 0.1 m
+    st = State(np.array([[1.0, 2.0, 0.4]]), np.array([[np.cos(half), 0.0, 0.0, np.sin(half)]]),
+               np.array([[1.0, 0.0, 0.5]]), np.zeros((1, 3)), np.zeros((1, 12)), np.zeros((1, 12)))
+    kin = Kinematics.of(st, lambda xy: np.full(xy.shape[:-1], 0.1))
+    np.testing.assert_allclose(kin.gravity_b, [[0.0, 0.0, -1.0]], atol=1e-12)  # yaw does not tilt
+    np.testing.assert_allclose(kin.lin_vel_b, [[0.0, -1.0, 0.5]], atol=1e-12)  # world +x is the body's -y
+    np.testing.assert_allclose(kin.base_height, [0.3])
+    feet = np.array([[[1.0, 2.5, 0.0], [2.0, 2.0, 0.0], [1.0, 2.0, 0.0], [1.0, 1.0, 0.0]]])
+    np.testing.assert_allclose(feet_in_yaw_frame(st, feet), [[[0.5, 0.0], [0.0, -1.0], [0.0, 0.0], [-1.0, 0.0]]],
+                               atol=1e-12)

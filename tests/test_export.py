@@ -45,7 +45,7 @@ def onnx_actions(path, obs: np.ndarray) -> np.ndarray:
 def test_onnx_reproduces_the_torch_policy_with_clipping_inside(runs, method, tmp_path):
     result = export_run(runs[method], tmp_path, checkpoint="last")
     policy = load_policy(runs[method] / "last.pt")
-    copies = policy.method.conditioning.actor_copies
+    copies = policy.conditioning.actor_copies
     obs, eps = random_observations(policy, 200, seed=1)
     obs[:20] *= 1e4  # far outside the data: actions beyond the clip
     full = torch.cat([obs, eps.expand(-1, copies)], dim=1).numpy()

@@ -1,13 +1,15 @@
 """PPO-Lagrangian: per-env Lagrangian advantage, GAE, value regression on the real Go2 task, bootstrapping."""
 
+import math
+
 import pytest
 import torch
 
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.conditioning import CONDITIONINGS
-from quietpaw.learn.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
+from quietpaw.learn.config import NetworkConfig, PPOConfig, make_train_config
 from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
-from quietpaw.learn.storage import RolloutStorage, _gae
+from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_variance
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
@@ -108,7 +110,7 @@ def test_updates_on_the_real_go2_task_reduce_the_value_losses():
     # fall_cost 0: the regression is checked on the plain cost stream (falls add a large
     # constant target that one update cannot fit)
     cfg = make_train_config("cncp", num_envs=8, iterations=10, network=NET, torch_threads=1, physics_threads=1,
-                            lagrange=LagrangeConfig(fall_cost=0.0))
+                            ppo=PPOConfig(init_action_std=0.5, fall_cost=0.0))
     env = Go2Env(cfg.env, cfg.num_envs, seed=0, num_threads=1)
     try:
         trainer = Trainer(cfg, env)
@@ -156,7 +158,7 @@ def test_time_outs_are_bootstrapped_and_morl_pays_the_weighted_cost():
         to = s.time_out.float()
         torch.testing.assert_close(st.rewards[t], s.reward - 0.5 * s.cost + gamma * st.reward_values[t] * to)
         fell = (s.done & ~s.time_out).float()
-        fall_value = cfg.lagrange.fall_cost / (1 - gamma)
+        fall_value = cfg.ppo.fall_cost / (1 - gamma)
         torch.testing.assert_close(st.costs[t], s.cost + gamma * (st.cost_values[t] * to + fall_value * fell))
         assert torch.equal(st.dones[t], s.done)
     assert (trainer.current_lagrange() == 0).all()  # MORL is unconstrained
@@ -179,3 +181,20 @@ def test_cncp_has_a_multiplier_per_env_and_saferl_one_shared():
     assert cncp[0] > 0 and cncp[-1] == 0 and cncp[0] == cncp.max()
     saferl = lagrange["saferl"]  # eps 0 is violated by any step: one positive multiplier for all envs
     assert saferl.shape == (8,) and (saferl == saferl[0]).all() and saferl[0] > 0
+
+
+def test_bootstrap_adds_the_value_on_time_outs_and_the_absorbing_fall_cost_on_falls():
+    reward, cost = torch.tensor([1.0, 1.0, 1.0]), torch.tensor([0.1, 0.1, 0.1])
+    v_r, v_c = torch.tensor([10.0, 10.0, 10.0]), torch.tensor([2.0, 2.0, 2.0])
+    time_out, fell = torch.tensor([False, True, False]), torch.tensor([False, False, True])
+    r, c = bootstrap(reward, cost, v_r, v_c, time_out, fell, gamma=0.5, fall_cost=1.0)
+    torch.testing.assert_close(r, torch.tensor([1.0, 1.0 + 0.5 * 10.0, 1.0]))  # a fall adds no reward
+    # time-out: + gamma V_c; fall: + gamma fall_cost / (1 - gamma) = 0.5 * 2
+    torch.testing.assert_close(c, torch.tensor([0.1, 0.1 + 0.5 * 2.0, 0.1 + 0.5 * 2.0]))
+
+
+def test_explained_variance():
+    returns = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    assert explained_variance(returns, returns) == pytest.approx(1.0)
+    assert explained_variance(torch.full((4,), 2.5), returns) == pytest.approx(0.0)
+    assert math.isnan(explained_variance(returns, torch.ones(4)))

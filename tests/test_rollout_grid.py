@@ -11,7 +11,7 @@ import pytest
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
-from quietpaw.evaluate.report import METHODS, REQUIRED_COLUMNS, write_report
+from quietpaw.evaluate.report import REQUIRED_COLUMNS, write_report
 from quietpaw.evaluate.rollout_grid import (
     COLUMNS,
     DEFAULT_EPSILONS,
@@ -23,6 +23,7 @@ from quietpaw.evaluate.rollout_grid import (
 )
 from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
 from quietpaw.learn.config import NetworkConfig, make_train_config
+from quietpaw.learn.methods import METHODS
 from quietpaw.learn.policy import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.task.config import EnvConfig
@@ -151,7 +152,7 @@ def test_epsilon_reaches_the_conditioned_policy(evaluated):
 def test_report_reads_the_eval_dir(evaluated, tmp_path):
     out, _, _ = evaluated
     text = write_report([out], tmp_path / "report").read_text()
-    assert METHODS["cncp"] in text and METHODS["saferl"] in text
+    assert METHODS["cncp"].label in text and METHODS["saferl"].label in text
 
 
 def test_cli_writes_refuses_to_overwrite_and_forces(runs, tmp_path, capsys):

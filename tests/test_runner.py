@@ -14,15 +14,17 @@ import pytest
 import torch
 
 from quietpaw.cli import main
-from quietpaw.config import ConfigError
+from quietpaw.config import ConfigError, from_dict, load_json, to_dict
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from quietpaw.learn.config import CurriculumConfig, NetworkConfig, make_train_config
-from quietpaw.learn.curriculum import gait_reward_scale
+from quietpaw.learn.config import NetworkConfig, TrainConfig, make_train_config
 from quietpaw.learn.policy import load_policy
-from quietpaw.learn.runner import COLUMNS, Runner, RunDirectoryBusy, RunLock
+from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock
+from quietpaw.learn.trainer import METRICS, learner_device
+from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
+SHIPPED_CONFIG = os.path.join(os.path.dirname(__file__), "..", "policies", "cncp-flat", "config.json")
 CLI_SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
 
 
@@ -147,10 +149,66 @@ def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
     (dict(method="morl", cost_weight=-1.0), "cost_weight = -1.0"),
     (dict(method="walk"), "method = 'walk'"),
     (dict(method="cncp", preset="gpu"), "preset = 'gpu'"),
+    (dict(method="cncp", cost_weight=0.1), "morl only"),
+    (dict(method="cncp", device="tpu"), "device = 'tpu'"),
 ])
 def test_bad_config_values_are_named_in_the_error(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         make_train_config(**kwargs)
+
+
+def test_a_config_saved_with_lagrange_fall_cost_loads_with_it_in_ppo():
+    data = to_dict(make_train_config("cncp"))
+    fall_cost = data["ppo"].pop("fall_cost")
+    data["lagrange"]["fall_cost"] = 0.25  # as runs saved it before fall_cost moved to the PPO settings
+    cfg = from_dict(TrainConfig, data)
+    assert cfg.ppo.fall_cost == 0.25 and not hasattr(cfg.lagrange, "fall_cost") and fall_cost == 1.0
+    shipped = from_dict(TrainConfig, load_json(SHIPPED_CONFIG))
+    assert shipped.ppo.fall_cost == load_json(SHIPPED_CONFIG)["lagrange"]["fall_cost"]
+
+
+def test_resume_rewrites_an_older_metrics_csv_in_todays_columns(tmp_path):
+    old = [c for c in COLUMNS if not c.startswith("explained_variance")]  # a run from before those columns
+    path = tmp_path / "metrics.csv"
+    with open(path, "w") as f:
+        f.write(",".join(old) + "\n" + "\n".join(",".join([str(k)] + ["0.5"] * (len(old) - 1)) for k in (1, 2, 3))
+                + "\n")
+    log = MetricsLog(path, keep_through=2)
+    log.append({c: 0.25 for c in COLUMNS} | {"iteration": 3})
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == list(COLUMNS) and [r["iteration"] for r in rows] == ["1", "2", "3"]
+    assert rows[0]["kl"] == "0.5" and rows[0]["explained_variance_cost"] == "" and rows[2]["kl"] == "0.25"
+    with open(path, "w") as f:
+        f.write("iteration,kl,made_up\n1,0.5,0\n")
+    with pytest.raises(ConfigError, match="unexpected columns"):
+        MetricsLog(path, keep_through=1)
+
+
+def test_metrics_are_declared_once_and_logged(trained):
+    run_dir, _ = trained
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == ("iteration", "env_steps", "wall_s", *METRICS)
+    for key in ("explained_variance_reward", "explained_variance_cost"):
+        assert float(rows[-1][key]) <= 1.0
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU")
+def test_cuda_asked_for_without_one_is_a_one_line_error(tmp_path, capsys):
+    with pytest.raises(ConfigError, match=r"^device = 'cuda': CUDA is not available \(.*\); train with --device cpu$"):
+        learner_device("cuda")
+    run_dir = tmp_path / "run"
+    assert main(["train", "--method", "cncp", "--iterations", "1", *CLI_SMALL, "--run-dir", str(run_dir),
+                 "--device", "cuda"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "CUDA is not available" in err and "\n" not in err and not run_dir.exists()
+
+
+def test_the_method_table_and_the_train_command_import_without_torch():
+    code = ("import sys, quietpaw.learn.methods, quietpaw.learn.config, quietpaw.cli.train; "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_curriculum_decays_gait_rewards_at_a_fraction_of_the_run():

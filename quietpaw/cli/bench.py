@@ -29,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--terrain", choices=("flat", "rough"), default="flat")
     t.add_argument("--torch-threads", type=int, default=None)
     t.add_argument("--physics-threads", type=int, default=None)
+    t.add_argument("--device", default="cpu", help="torch device of the learner: cpu, cuda or cuda:K (default: cpu)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_bench_train)
 
@@ -56,11 +57,12 @@ def _bench_train(args: argparse.Namespace) -> int:
     from quietpaw.learn.bench import bench_train
 
     r = bench_train(args.num_envs, args.iterations, args.method, args.preset, args.terrain,
-                    torch_threads=args.torch_threads, physics_threads=args.physics_threads)
+                    torch_threads=args.torch_threads, physics_threads=args.physics_threads, device=args.device)
     if args.json:
         print(json.dumps(r))
     else:
-        print(f"{r['method']} ({r['preset']}), {r['num_envs']} envs x {r['steps_per_env']} steps: "
+        print(f"{r['method']} ({r['preset']}, learner on {r['device']}), {r['num_envs']} envs x "
+              f"{r['steps_per_env']} steps: "
               f"collect {r['collect_fps']:,.0f} samples/s, update {r['update_fps']:,.0f} samples/s, "
               f"end to end {r['fps']:,.0f} samples/s")
     return 0

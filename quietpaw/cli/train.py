@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from quietpaw.learn import METHOD_NAMES
+from quietpaw.learn.methods import METHODS
 
 # Options that define a run; with --resume, any of them given must match the saved config.
 DEFINING = ("method", "terrain", "seed", "epsilon", "cost_weight", "num_envs", "preset")
@@ -15,7 +15,7 @@ def register(subparsers) -> None:
         "train", help="train a noise-conditioned policy or a baseline",
         description="Train one policy. saferl needs --epsilon, morl needs --cost-weight. "
                     "The run directory defaults to runs/<method>-<terrain>-s<seed>[-e<eps>|-w<weight>].")
-    p.add_argument("--method", required=True, choices=METHOD_NAMES)
+    p.add_argument("--method", required=True, choices=tuple(METHODS))
     p.add_argument("--terrain", choices=("flat", "rough"), help="ground (default: flat)")
     p.add_argument("--seed", type=int, help="random seed (default: 0)")
     p.add_argument("--epsilon", type=float, help="saferl: the constraint level (normalized cost, 0..1)")
@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("--preset", choices=("cpu", "paper"), help="sizes (default: cpu)")
     p.add_argument("--torch-threads", type=int, help="torch threads (default: 2)")
     p.add_argument("--physics-threads", type=int, help="simulation threads (default: 2)")
+    p.add_argument("--device", help="torch device of the learner (networks, rollout storage, update): cpu, cuda or "
+                                    "cuda:K (default: cpu; the simulation always runs on the CPU; may change with "
+                                    "--resume)")
     p.add_argument("--checkpoint-every", type=int, metavar="N",
                    help="write last.pt (and best.pt) every N iterations (default: the preset's, 50 on cpu; may "
                         "change with --resume)")
@@ -53,21 +56,30 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.config import check_output_dir
     from quietpaw.learn.config import make_train_config
     from quietpaw.learn.runner import Runner
+    from quietpaw.learn.trainer import learner_device
     from quietpaw.sim.mujoco_batch import check_memory
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
     terrain, seed, preset = args.terrain or "flat", args.seed or 0, args.preset or "cpu"
     run_dir = args.run_dir or default_run_dir(args.method, terrain, seed, args.epsilon, args.cost_weight)
+    if args.device is not None:
+        learner_device(args.device)  # before any run file is touched; ConfigError (one line) without that GPU
     if args.resume:
         runner = Runner.resume(run_dir, iterations=args.iterations, torch_threads=args.torch_threads,
-                               physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every)
+                               physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every,
+                               device=args.device)
         given = {k: getattr(args, k) for k in DEFINING if getattr(args, k) is not None}
         differ = [f"{k} {v!r} (saved {getattr(runner.cfg, k)!r})" for k, v in given.items()
                   if v != getattr(runner.cfg, k)]
         if differ:
             runner.close()
             raise ValueError(f"--resume: options differ from the saved run in {run_dir}: {', '.join(differ)}")
+        try:
+            learner_device(runner.cfg.device)  # the saved device, unless --device changed it
+        except ValueError:
+            runner.close()
+            raise
         if runner.restarted:
             print(f"{run_dir}: no checkpoint yet (stopped before its first one); starting the run over from its "
                   f"config.json", file=sys.stderr)
@@ -75,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = make_train_config(args.method, terrain, seed, preset, epsilon=args.epsilon,
                                 cost_weight=args.cost_weight, iterations=args.iterations, num_envs=args.num_envs,
                                 torch_threads=args.torch_threads, physics_threads=args.physics_threads,
-                                checkpoint_interval=args.checkpoint_every)
+                                checkpoint_interval=args.checkpoint_every, device=args.device)
         check_output_dir(run_dir, "run directory")
         check_memory(cfg.num_envs)  # before Runner.create, which --force lets delete the old run
         runner = Runner.create(cfg, run_dir, force=args.force)

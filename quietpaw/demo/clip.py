@@ -23,7 +23,8 @@ from quietpaw.audio.synth import ContactLog, empty_log_arrays, get_surface, leve
 from quietpaw.config import ConfigError
 from quietpaw.learn.policy import LoadedPolicy
 from quietpaw.task.config import EnvConfig
-from quietpaw.task.env import Go2Env, quat_rotate_inverse
+from quietpaw.task.env import Go2Env
+from quietpaw.task.kinematics import quat_rotate_inverse
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,8 @@ from quietpaw.config import ConfigError
 from quietpaw.demo.policies import PlayPolicy
 from quietpaw.task import commands as C
 from quietpaw.task.cost import measured_with
-from quietpaw.task.env import Go2Env, quat_rotate_inverse
+from quietpaw.task.env import Go2Env
+from quietpaw.task.kinematics import quat_rotate_inverse
 
 # GLFW key codes as the viewer's key callback reports them.
 KEY_SPACE, KEY_BACKSPACE, KEY_RIGHT, KEY_LEFT, KEY_DOWN, KEY_UP, KEY_PAGE_UP, KEY_PAGE_DOWN = (

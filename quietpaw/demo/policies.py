@@ -20,9 +20,8 @@ import torch
 from quietpaw.config import ConfigError, from_dict
 from quietpaw.demo import SHIPPED_POLICY
 from quietpaw.deploy.contract import JSON_FILE, ContractError, ExportedPolicy, PolicyContract, load_exported
+from quietpaw.deploy.export import env_contract
 from quietpaw.learn.policy import LoadedPolicy, load_policy
-from quietpaw.sim import go2
-from quietpaw.task.commands import CommandSampler
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.observations import ACTOR_TERMS
@@ -54,7 +53,7 @@ def checkpoint_path(path: str | os.PathLike) -> Path:
 def load_conditioned(path: str | os.PathLike) -> LoadedPolicy:
     """The epsilon-conditioned policy (cncp, conc, rc) at `path`; ConfigError for any other method."""
     policy = load_policy(checkpoint_path(path))
-    if policy.method.epsilon_assignment != "uniform":
+    if not policy.method.conditioned:
         raise ConfigError(f"policy {policy.path} is a {policy.method.name} policy without an epsilon input; "
                           "the demo needs an epsilon-conditioned one (cncp, conc or rc)")
     return policy
@@ -79,7 +78,7 @@ def load_play_policy(path: str | os.PathLike) -> PlayPolicy:
                           exported.contract.epsilon_range is not None,
                           f"exported {exported.contract.method} policy {p}")
     policy = load_policy(checkpoint_path(p))
-    return PlayPolicy(policy.act, policy.config.env.evaluation(), policy.method.epsilon_assignment == "uniform",
+    return PlayPolicy(policy.act, policy.config.env.evaluation(), policy.method.conditioned,
                       f"{policy.method.name} checkpoint {policy.path} (iteration {policy.iteration})")
 
 
@@ -102,28 +101,18 @@ def exported_env(contract: PolicyContract, directory: Path) -> EnvConfig:
     noise cost; ContractError naming the first field where the export does not fit it."""
     cfg = EnvConfig().evaluation()
     cfg.cost = from_dict(CostConfig, contract.noise_cost, "policy.json noise_cost")
-    scale = np.full(12, cfg.action_scale)
-    scale[0::3] *= cfg.hip_scale
     layout = tuple(ACTOR_TERMS) + ((("epsilon", contract.epsilon_copies),) if contract.epsilon_copies else ())
-    checks = (
-        ("joint_names", contract.joint_names, tuple(go2.JOINT_NAMES)),
-        ("observation", contract.observation, layout),
-        ("history_length", contract.history_length, 1),
-        ("control_dt", contract.control_dt, cfg.policy_dt),
-        ("default_joint_pos", contract.default_joint_pos, go2.DEFAULT_JOINT_POS),
-        ("action_scale", contract.action_scale, scale),
-        ("action_clip", contract.action_clip, cfg.clip_actions),
-        ("kp", contract.kp, np.full(12, cfg.sim.kp)),
-        ("kd", contract.kd, np.full(12, cfg.sim.kd)),
-        ("command_defaults", contract.command_defaults,
-         CommandSampler(cfg.commands, np.random.default_rng(0)).fixed(1, 0.0)[0]),
-    )
-    for name, got, expected in checks:
-        same = (got == expected if isinstance(expected, tuple)
-                else np.shape(got) == np.shape(expected) and np.allclose(got, expected))
+    expected = {"observation": layout, **env_contract(cfg)}  # what the export writes for this environment
+    for name, want in expected.items():
+        got = getattr(contract, name)
+        if isinstance(got, tuple):  # the joint names and the observation layout
+            same = got == tuple(want)
+        else:
+            want = np.asarray(want)
+            same = np.shape(got) == np.shape(want) and np.allclose(got, want)
         if not same:
             raise ContractError(f"{directory / JSON_FILE}: {name} = {_show(got)} differs from the training "
-                                f"environment's {_show(expected)}; `quietpaw play` runs an exported policy in that "
+                                f"environment's {_show(want)}; `quietpaw play` runs an exported policy in that "
                                 "environment, so play its checkpoint instead")
     return cfg
 

@@ -37,7 +37,6 @@ from quietpaw.demo.policies import load_conditioned
 from quietpaw.demo.render import ClipRenderer, RenderConfig
 from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
-from quietpaw.evaluate.report import METHODS
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.task.cost import measured_with
 from quietpaw.learn.policy import LoadedPolicy
@@ -134,7 +133,7 @@ def run_demo(policy_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: De
             ((e, v) for e in plan.epsilons for v in plan.speeds), metrics)]
         table = demo_table(cells)
         quieter = quieter_at_low_epsilon(cells)
-        label = METHODS.get(policy.method.name, policy.method.name)
+        label = policy.method.label
         files = {TABLE_NAME: out / TABLE_NAME}
         atomic_write_bytes(files[TABLE_NAME], (table + "\n").encode())
         if pareto_figure(cells, label, HYPERVOLUME_REF, out / PARETO_NAME):

@@ -29,7 +29,8 @@ from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractErro
 from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim import go2
 from quietpaw.task import gait
-from quietpaw.task.commands import COMMAND_NAMES, CommandSampler, PHASE, OFFSET, BOUND, FREQ
+from quietpaw.task.commands import COMMAND_NAMES, PHASE, OFFSET, BOUND, FREQ
+from quietpaw.task.config import EnvConfig
 
 EXPORT_TOLERANCE = 1e-4  # max |onnxruntime - torch| accepted by the post-export check
 
@@ -71,13 +72,29 @@ def resolve_checkpoint(run: str | os.PathLike, checkpoint: str = "best") -> Path
     return path
 
 
+def env_contract(env: EnvConfig) -> dict:
+    """The fields of policy.json that the training environment `env` fixes, as written there: the
+    joints and their pose, the action mapping, the PD gains, the control period and the command
+    defaults. `policy_metadata` writes them; `quietpaw play` checks an export against them."""
+    return {
+        "joint_names": list(go2.JOINT_NAMES),
+        "default_joint_pos": go2.DEFAULT_JOINT_POS.tolist(),
+        "action_scale": env.joint_action_scale.tolist(),
+        "action_clip": float(env.clip_actions),
+        "kp": [float(env.sim.kp)] * 12,
+        "kd": [float(env.sim.kd)] * 12,
+        "control_dt": float(env.policy_dt),
+        "history_length": 1,
+        "command_defaults": env.command_defaults.tolist(),
+    }
+
+
 def policy_metadata(policy: LoadedPolicy) -> dict:
     """policy.json for `policy` (see the schema in quietpaw/deploy/schema/policy.schema.json)."""
     env = policy.config.env
-    copies = policy.method.conditioning.actor_copies
-    scale = np.full(12, env.action_scale)
-    scale[0::3] *= env.hip_scale  # hips, as in Go2Env
-    defaults = CommandSampler(env.commands, np.random.default_rng(0)).fixed(1, 0.0)[0]
+    fixed = env_contract(env)
+    copies = policy.conditioning.actor_copies
+    defaults = np.array(fixed["command_defaults"])
     offsets = gait.foot_offsets(defaults[None, PHASE], defaults[None, OFFSET], defaults[None, BOUND])[0]
     spec = go2.load_spec(env.sim.scene)
     trained = np.array([spec.joint(n).range for n in go2.JOINT_NAMES])
@@ -89,19 +106,19 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
     return {
         "format": FORMAT,
         "method": policy.method.name,
-        "joint_names": list(go2.JOINT_NAMES),
-        "default_joint_pos": go2.DEFAULT_JOINT_POS.tolist(),
-        "action_scale": scale.tolist(),
-        "action_clip": float(env.clip_actions),
-        "kp": [float(env.sim.kp)] * 12,
-        "kd": [float(env.sim.kd)] * 12,
+        "joint_names": fixed["joint_names"],
+        "default_joint_pos": fixed["default_joint_pos"],
+        "action_scale": fixed["action_scale"],
+        "action_clip": fixed["action_clip"],
+        "kp": fixed["kp"],
+        "kd": fixed["kd"],
         "torque_limits": [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES],
         "joint_limits": limits.tolist(),
-        "control_dt": float(policy.dt),
+        "control_dt": fixed["control_dt"],
         "observation": observation,
-        "history_length": 1,
+        "history_length": fixed["history_length"],
         "command_names": list(COMMAND_NAMES),
-        "command_defaults": defaults.tolist(),
+        "command_defaults": fixed["command_defaults"],
         "gait": {"frequency_hz": float(defaults[FREQ]), "foot_phase_offsets": offsets.tolist()},
         "epsilon_range": [0.0, 1.0] if copies else None,
         "noise_cost": to_dict(env.cost),
@@ -131,7 +148,7 @@ def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportRes
             raise ContractError(f"checkpoint {policy.path} has non-finite values in {name}; refusing to export")
     metadata = policy_metadata(policy)
     validate_metadata(metadata, "generated metadata")
-    copies = policy.method.conditioning.actor_copies
+    copies = policy.conditioning.actor_copies
     obs, eps = random_observations(policy, 256)
     full = torch.cat([obs, eps.expand(-1, copies)], dim=1)
     buffer = io.BytesIO()

@@ -88,7 +88,7 @@ def _policy_levels(run: str | os.PathLike, speeds: Sequence[float], episodes: in
     grid = GridConfig(epsilons=(epsilon,), speeds=tuple(speeds), episodes=episodes, duration_s=duration_s,
                       audio=False, cost_form="acoustic", terrain="flat")
     plan = plan_run(run, grid)
-    if plan.policy.method.epsilon_assignment == "uniform":
+    if plan.policy.method.conditioned:
         plan = dataclasses.replace(plan, epsilons=(epsilon,))
     cells = rollout_grid(plan, grid)
     e_ref = plan.env.cost.e_ref

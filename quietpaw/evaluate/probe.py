@@ -29,9 +29,8 @@ from quietpaw.learn.policy import LoadedPolicy
 
 def probe(policy: LoadedPolicy, cfg: ProbeConfig = ProbeConfig(), physics_threads: int = 2) -> dict[str, float]:
     """Roll `policy` out on the fixed grid (one episode per cell); its metrics and score."""
-    policy = dataclasses.replace(policy, module=copy.deepcopy(policy.module).eval())
-    conditioned = policy.method.epsilon_assignment == "uniform"
-    grid = GridConfig(epsilons=cfg.epsilons if conditioned else None, speeds=cfg.speeds, episodes=1,
+    policy = dataclasses.replace(policy, module=copy.deepcopy(policy.module).cpu().eval())  # the env's device
+    grid = GridConfig(epsilons=cfg.epsilons if policy.method.conditioned else None, speeds=cfg.speeds, episodes=1,
                       duration_s=cfg.duration_s, settle_s=cfg.settle_s, audio=False, seed=cfg.seed,
                       physics_threads=physics_threads)
     env = dataclasses.replace(policy.config.env.evaluation(), episode_length_s=cfg.duration_s)

@@ -27,17 +27,9 @@ from quietpaw.evaluate.pareto import (
     sparsity_pgmorl,
     sparsity_std,
 )
+from quietpaw.learn.methods import METHODS
 
-METHODS = {  # method key in eval.csv -> display name, in table order
-    "cncp": "CNCP",
-    "conc": "CONC",
-    "rc": "R&C",
-    "saferl": "Oracle SafeRL",
-    "morl": "Oracle MORL",
-    "ppo": "PPO (unconstrained)",
-}
-CONDITIONED = ("cncp", "conc", "rc")  # the methods of Table II and Fig. 3
-UNCONSTRAINED = "ppo"  # no epsilon: drawn as a constant in the epsilon curves
+CONDITIONED = tuple(m.name for m in METHODS.values() if m.conditioned)  # the methods of Table II and Fig. 3
 TERRAINS = {"flat": "Even", "rough": "Rough"}  # terrain key -> Table I column
 CSV_NAME = "eval.csv"
 REPORT_NAME = "report.md"
@@ -57,7 +49,7 @@ class EvalRow:
     """
 
     run: str  # run directory name
-    method: str  # a key of METHODS
+    method: str  # a key of `learn.methods.METHODS`
     seed: int
     terrain: str  # a key of TERRAINS
     epsilon: float  # noise constraint in [0, 1]; NaN for PPO
@@ -162,7 +154,7 @@ def match_morl_epsilons(rows: list[EvalRow]) -> list[EvalRow]:
     grid = epsilon_grid(rows)
     weights: dict[int, dict[str, float]] = {}
     for r in rows:
-        if r.method == "morl":
+        if METHODS[r.method].takes_cost_weight:
             weights.setdefault(r.seed, {})[r.run] = r.cost_weight
     matched: dict[tuple[int, str], float] = {}
     for seed, runs in weights.items():
@@ -172,7 +164,7 @@ def match_morl_epsilons(rows: list[EvalRow]) -> list[EvalRow]:
             matched[(seed, run)] = eps
     return [
         replace(r, epsilon=eps, violation=float(np.maximum(r.cost - eps, 0.0)))
-        if r.method == "morl" and (eps := matched.get((r.seed, r.run))) is not None
+        if METHODS[r.method].takes_cost_weight and (eps := matched.get((r.seed, r.run))) is not None
         else r
         for r in rows
     ]
@@ -295,7 +287,7 @@ def table1(rows: list[EvalRow]) -> str:
             for t in TERRAINS
         ]
         lines.append([f"*{title}*"] + [""] * len(TERRAINS))
-        lines += [[METHODS[m], *(col[i] for col in per_terrain)] for i, m in enumerate(methods)]
+        lines += [[METHODS[m].label, *(col[i] for col in per_terrain)] for i, m in enumerate(methods)]
     header = ["Method", *(f"{name} terrain" for name in TERRAINS.values())]
     return markdown_table(header, lines)
 
@@ -318,7 +310,7 @@ def knob_table(rows: list[EvalRow]) -> str | None:
         for eps in (grid[0], grid[-1]):
             cell = [r for r in rows if (r.method, r.terrain, r.epsilon) == (method, terrain, eps)]
             means = [_finite_mean(getattr(r, c) for r in cell) for c, _, _ in KNOB_COLUMNS]
-            lines.append([METHODS[method], TERRAINS[terrain], f"{eps:g}",
+            lines.append([METHODS[method].label, TERRAINS[terrain], f"{eps:g}",
                           *(f"{v:.{d}f}" if math.isfinite(v) else NO_DATA for v, (_, _, d) in zip(means, KNOB_COLUMNS))])
     return markdown_table(["Method", "Terrain", "ε", *(h for _, h, _ in KNOB_COLUMNS)], lines)
 
@@ -347,7 +339,7 @@ def table2(rows: list[EvalRow], terrain: str, ref: tuple[float, float]) -> str |
             stats = [over_seeds(_pick(by_vx, name, vx) for by_vx in metrics[m].values()) for m in methods]
             cells += format_cells(stats, lower_is_better=lower, scale=TABLE2_SCALE)
         body.append(cells)
-    header = ["vx (m/s)"] + [f"{title} {METHODS[m]}" for _, title, _ in TABLE2_COLUMNS for m in methods]
+    header = ["vx (m/s)"] + [f"{title} {METHODS[m].label}" for _, title, _ in TABLE2_COLUMNS for m in methods]
     return markdown_table(header, body)
 
 
@@ -361,7 +353,7 @@ def _pick(by_vx: Mapping[float, FrontMetrics], name: str, vx: float | None) -> f
 # ---------------------------------------------------------------- figures
 
 
-METHOD_COLORS = {name: f"C{i}" for i, name in enumerate(METHODS.values())}  # by display name
+METHOD_COLORS = {m.label: f"C{i}" for i, m in enumerate(METHODS.values())}  # by display name
 TERRAIN_COLORS = {f"{name} terrain": color for name, color in zip(TERRAINS.values(), ("tab:green", "tab:brown"))}
 
 
@@ -391,7 +383,7 @@ def _pareto_figure(rows: list[EvalRow], ref: tuple[float, float], title: str, pa
         for vx, group in _group((r for r in rows if r.method == m), lambda r: r.vx).items():
             points = objective_points(group)
             if points.shape[0]:
-                panels.setdefault(vx, {})[METHODS[m]] = points
+                panels.setdefault(vx, {})[METHODS[m].label] = points
     if panels:
         plots.plot_pareto_grid(panels, ref, METHOD_COLORS, title, path)
     return bool(panels)
@@ -403,10 +395,10 @@ def _epsilon_figure(rows: list[EvalRow], grid: Sequence[float], title: str, path
     curves: dict[str, dict[str, plots.Curve]] = {"cost": {}, "tracking_error": {}}
     for m in METHODS:
         for column, per_label in curves.items():
-            span = grid if m == UNCONSTRAINED else ()
+            span = grid if METHODS[m].unconstrained else ()
             curve = epsilon_curve(by_method[m], column, span) if m in by_method else None
             if curve is not None:
-                per_label[METHODS[m]] = curve
+                per_label[METHODS[m].label] = curve
     if curves["cost"] or curves["tracking_error"]:
         plots.plot_epsilon_curves(curves["cost"], curves["tracking_error"], METHOD_COLORS, title, path)
     return bool(curves["cost"] or curves["tracking_error"])
@@ -447,7 +439,7 @@ def write_report(
     parts = [
         "# QuietPaw evaluation report",
         f"Inputs: {', '.join(str(d) for d in eval_dirs)} ({len(rows)} rows). "
-        "Seeds per method: " + ", ".join(f"{METHODS[m]} {n}" for m, n in seeds.items() if n) + ".",
+        "Seeds per method: " + ", ".join(f"{METHODS[m].label} {n}" for m, n in seeds.items() if n) + ".",
         f"Evaluation grid: ε ∈ {_fmt(grid)}; vx ∈ {_fmt(sorted({r.vx for r in rows}))} m/s.",
         "## Table I — average cost violation and tracking error",
         table1(rows),

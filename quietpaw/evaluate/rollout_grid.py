@@ -34,6 +34,7 @@ from quietpaw.sim.terrain import check_kind
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig, measured_with
 from quietpaw.task.env import Go2Env
+from quietpaw.task.observations import layout_slices
 
 DEFAULT_EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # SPEC §4
 DEFAULT_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25)  # SPEC §4, m/s
@@ -152,15 +153,14 @@ class EvalResult:
 def run_epsilons(policy: LoadedPolicy, grid: GridConfig, name: str) -> tuple[float, ...]:
     """The epsilons a run is evaluated at: the grid (conditioned), its own (saferl) or NaN (morl, ppo)."""
     method, cfg = policy.method, policy.config
-    if method.epsilon_assignment == "uniform":
+    if method.conditioned:
         return grid.epsilons if grid.epsilons is not None else DEFAULT_EPSILONS
     if grid.epsilons is not None:
-        own = (f"its training epsilon {cfg.epsilon:g}" if method.epsilon_assignment == "fixed"
-               else "no epsilon (NaN)")
+        own = f"its training epsilon {cfg.epsilon:g}" if method.takes_epsilon else "no epsilon (NaN)"
         raise ConfigError(f"run {name} (method {method.name}) is not conditioned on epsilon: it is evaluated at "
                           f"{own} only, so epsilons {list(grid.epsilons)} cannot apply; evaluate it without "
                           "--epsilons (separately from the conditioned runs if you need other epsilons for them)")
-    return (float(cfg.epsilon),) if method.epsilon_assignment == "fixed" else (math.nan,)
+    return (float(cfg.epsilon),) if method.takes_epsilon else (math.nan,)
 
 
 def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
@@ -235,15 +235,6 @@ def initial_states(env_cfg: EnvConfig, seeds: Sequence[int], num_threads: int | 
         engine.close()
     stacked = State(*(np.concatenate([getattr(s, f.name) for s in states]) for f in dataclasses.fields(State)))
     return stacked, torch.cat(obs)
-
-
-def _term_slice(layout: Sequence[tuple[str, int]], name: str) -> slice:
-    start = 0
-    for term, size in layout:
-        if term == name:
-            return slice(start, start + size)
-        start += size
-    raise KeyError(f"observation term {name!r} not in {[t for t, _ in layout]}")
 
 
 class FirstEpisodes:
@@ -343,7 +334,7 @@ def rollout_grid(plan: RunPlan, grid: GridConfig, on_step: Callable[[int], None]
         start = State(*(getattr(start, f.name)[episode_of] for f in dataclasses.fields(State)))
         env.engine.set_state(np.arange(env.num_envs), start)
         obs = first_obs[episode_of].clone()
-        obs[:, _term_slice(env.obs_layout, "command")] = torch.from_numpy(env.commands.astype(np.float32))
+        obs[:, layout_slices(env.obs_layout)["command"]] = torch.from_numpy(env.commands.astype(np.float32))
         # Unconditioned policies ignore epsilon; they get a placeholder 0 where theirs is NaN.
         eps_input = torch.from_numpy(np.nan_to_num(eps, nan=0.0).astype(np.float32))
         settle = int(math.ceil(grid.settle_s / env.dt - 1e-9))

@@ -10,21 +10,29 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Literal
 
 from quietpaw.config import ConfigError
-from quietpaw.learn import METHOD_NAMES
+from quietpaw.learn.methods import METHODS, get_method
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.curriculum import CurriculumConfig
 from quietpaw.task.rewards import RewardConfig
 
 PRESET_NAMES = ("cpu", "paper")
+DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the learner devices TrainConfig.device accepts
 CPU_HIDDEN = (256, 128, 64)  # MLP widths of the cpu preset: 1.65x the end-to-end samples/s of the paper's
 
 
 def _require(ok: bool, name: str, value: object, expected: str) -> None:
     if not ok:
         raise ConfigError(f"{name} = {value!r}: expected {expected}")
+
+
+def _only(flag: str) -> str:
+    """'saferl only': the methods whose `flag` is set (for the messages of TrainConfig)."""
+    return ", ".join(m.name for m in METHODS.values() if getattr(m, flag)) + " only"
 
 
 def _positive_int(name: str, value: int) -> None:
@@ -59,6 +67,10 @@ class PPOConfig:
     max_learning_rate: float = 1e-2  # adaptive schedule ceiling
     init_action_std: float = 1.0  # initial std of the Gaussian policy (network-output units)
     normalize_observations: bool = True  # empirical running mean/std normalizer on obs
+    # Per-step cost assumed forever after a fall (absorbing state; `storage.bootstrap`). Without it a
+    # fall ends the cost stream, so a heavily constrained env would learn that falling is quiet; a
+    # fall is in fact the loudest event. A falling step's cost gets gamma * fall_cost / (1 - gamma).
+    fall_cost: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("num_steps", "num_epochs", "num_minibatches"):
@@ -67,6 +79,7 @@ class PPOConfig:
         _in_range("ppo.gamma", self.gamma, 0.0, 1.0)
         _in_range("ppo.gae_lambda", self.gae_lambda, 0.0, 1.0)
         _in_range("ppo.entropy_coef", self.entropy_coef, 0.0, math.inf)
+        _in_range("ppo.fall_cost", self.fall_cost, 0.0, math.inf)
         for name in ("value_coef", "max_grad_norm", "learning_rate", "desired_kl", "init_action_std",
                      "min_learning_rate", "max_learning_rate"):
             _positive(f"ppo.{name}", getattr(self, name))
@@ -92,14 +105,10 @@ class LagrangeConfig:
     d_ema_alpha: float = 0.9  # EMA weight of the past for the D term's J
     cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
     lambda_init: float = 0.0  # initial multiplier (starts the integral term)
-    lambda_max: float = 5.0  # multiplier cap (standardized advantages: the reward keeps 1/6); caps the integral
-    # Per-step cost assumed forever after a fall (absorbing state). Without it a fall ends the
-    # cost stream, so a heavily constrained env would learn that falling is quiet; a fall is
-    # in fact the loudest event. A falling step's cost gets gamma * fall_cost / (1 - gamma).
-    fall_cost: float = 1.0
+    lambda_max: float = 1.5  # multiplier cap (standardized advantages: the reward keeps 40 %); caps the integral
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd", "lambda_init", "fall_cost"):
+        for name in ("kp", "ki", "kd", "lambda_init"):
             _in_range(f"lagrange.{name}", getattr(self, name), 0.0, math.inf)
         _positive_int("lagrange.d_delay", self.d_delay)
         for name in ("p_ema_alpha", "d_ema_alpha", "cost_ema_alpha"):
@@ -125,24 +134,6 @@ class NetworkConfig:
             _require(len(sizes) > 0 and all(isinstance(s, int) and s > 0 for s in sizes),
                      f"network.{name}", sizes, "a non-empty list of positive integers")
         _positive_int("network.sf_dim", self.sf_dim)
-
-
-@dataclass
-class CurriculumConfig:
-    """Two-stage curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay.
-
-    scale(k) = final_scale + (1 - final_scale) * (1 - sigmoid((k - c) / w)) with
-    c = centre_fraction * iterations and w = width_fraction * iterations (k: iteration).
-    """
-
-    centre_fraction: float = 0.2  # decay centre as a fraction of the run (paper: 2k of 10k)
-    width_fraction: float = 0.02  # sigmoid width w as a fraction of the run; 95% -> 5% takes ~6 w
-    final_scale: float = 0.0  # gait-reward multiplier reached at the end of the decay
-
-    def __post_init__(self) -> None:
-        _in_range("curriculum.centre_fraction", self.centre_fraction, 0.0, 1.0)
-        _in_range("curriculum.width_fraction", self.width_fraction, 1e-6, 1.0)
-        _in_range("curriculum.final_scale", self.final_scale, 0.0, 1.0)
 
 
 @dataclass
@@ -180,7 +171,7 @@ class TrainConfig:
     runs with `make_train_config`, which applies a preset (`cpu` or `paper`).
     """
 
-    method: str = "cncp"  # one of METHOD_NAMES
+    method: str = "cncp"  # a key of `learn.methods.METHODS`
     seed: int = 0
     num_envs: int = 1024  # parallel environments N
     iterations: int = 1500  # PPO iterations (each num_envs * ppo.num_steps samples)
@@ -190,6 +181,7 @@ class TrainConfig:
     checkpoint_interval: int = 50  # iterations between checkpoints (last.pt, best.pt)
     torch_threads: int = 2  # torch intra-op threads (collection and update alternate with physics)
     physics_threads: int = 2  # threads stepping the simulation batch
+    device: str = "cpu"  # torch device of the learner (networks, storage, update): "cpu", "cuda" or "cuda:K"
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)
@@ -198,31 +190,42 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     probe: ProbeConfig = field(default_factory=ProbeConfig)
 
+    @staticmethod
+    def upgrade(data: dict) -> dict:
+        """A saved config in today's fields (`quietpaw.config.from_dict` calls it first): runs saved
+        before `fall_cost` moved from the Lagrange settings to the PPO ones keep it under `lagrange`."""
+        lagrange, ppo = data.get("lagrange"), data.get("ppo", {})
+        if isinstance(lagrange, dict) and "fall_cost" in lagrange and isinstance(ppo, dict):
+            data = {**data, "lagrange": {k: v for k, v in lagrange.items() if k != "fall_cost"},
+                    "ppo": {"fall_cost": lagrange["fall_cost"], **ppo}}
+        return data
+
     @property
     def terrain(self) -> str:
         """The terrain kind, held by the environment config ("flat" or "rough")."""
         return self.env.terrain
 
     def __post_init__(self) -> None:
-        _require(self.method in METHOD_NAMES, "method", self.method, f"one of {list(METHOD_NAMES)}")
+        method = get_method(self.method)
         _require(self.preset in PRESET_NAMES, "preset", self.preset, f"one of {list(PRESET_NAMES)}")
         for name in ("num_envs", "iterations", "checkpoint_interval", "torch_threads", "physics_threads"):
             _positive_int(name, getattr(self, name))
         _require(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        if self.method == "saferl":
+        _require(DEVICE.fullmatch(self.device) is not None, "device", self.device, "'cpu', 'cuda' or 'cuda:K'")
+        if method.takes_epsilon:
             _require(self.epsilon is not None, "epsilon", self.epsilon,
-                     "a constraint level in [0, 1] for method saferl")
+                     f"a constraint level in [0, 1] for method {self.method}")
             _in_range("epsilon", self.epsilon, 0.0, 1.0)
         else:
             _require(self.epsilon is None, "epsilon", self.epsilon,
-                     f"no value: method {self.method} does not take a fixed epsilon (saferl only)")
-        if self.method == "morl":
+                     f"no value: method {self.method} does not take a fixed epsilon ({_only('takes_epsilon')})")
+        if method.takes_cost_weight:
             _require(self.cost_weight is not None, "cost_weight", self.cost_weight,
-                     "a weight >= 0 for method morl")
+                     f"a weight >= 0 for method {self.method}")
             _in_range("cost_weight", self.cost_weight, 0.0, math.inf)
         else:
             _require(self.cost_weight is None, "cost_weight", self.cost_weight,
-                     f"no value: method {self.method} does not take a cost weight (morl only)")
+                     f"no value: method {self.method} does not take a cost weight ({_only('takes_cost_weight')})")
         _require(self.num_envs * self.ppo.num_steps >= self.ppo.num_minibatches, "ppo.num_minibatches",
                  self.ppo.num_minibatches, f"at most num_envs * num_steps = {self.num_envs * self.ppo.num_steps}")
 

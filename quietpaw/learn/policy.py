@@ -12,7 +12,7 @@ from torch import nn
 from quietpaw.config import ConfigError, from_dict
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.checkpoint import load_checkpoint, load_state
-from quietpaw.learn.conditioning import Conditioning
+from quietpaw.learn.conditioning import CONDITIONINGS, Conditioning
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.methods import Method, get_method
 from quietpaw.learn.networks import Actor, ObservationNormalizer
@@ -48,6 +48,11 @@ class LoadedPolicy:
     path: Path  # the checkpoint file
 
     @property
+    def conditioning(self) -> Conditioning:
+        """How epsilon enters the actor (the method's `learn.conditioning` entry)."""
+        return self.module.conditioning
+
+    @property
     def actor(self) -> Actor:
         return self.module.actor
 
@@ -63,7 +68,7 @@ class LoadedPolicy:
     @property
     def input_dim(self) -> int:
         """Width of the actor network's input: observation plus the method's epsilon copies."""
-        return self.method.conditioning.actor_input_dim(self.num_obs)
+        return self.conditioning.actor_input_dim(self.num_obs)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, epsilon: torch.Tensor | float) -> torch.Tensor:
@@ -100,9 +105,10 @@ def load_policy(path: str | os.PathLike) -> LoadedPolicy:
     ckpt = load_checkpoint(path)
     cfg = from_dict(TrainConfig, ckpt["config"])
     method = get_method(ckpt["method"])
-    model = ActorCritic(method.conditioning, ckpt["num_obs"], ckpt["num_critic_obs"], ckpt["num_actions"],
+    conditioning = CONDITIONINGS[method.conditioning]
+    model = ActorCritic(conditioning, ckpt["num_obs"], ckpt["num_critic_obs"], ckpt["num_actions"],
                         cfg.network, cfg.ppo.init_action_std, cfg.ppo.normalize_observations)
     load_state(model, ckpt["trainer"]["model"], path)
-    module = PolicyModule(model.obs_normalizer, model.actor, method.conditioning).eval()
+    module = PolicyModule(model.obs_normalizer, model.actor, conditioning).eval()
     return LoadedPolicy(module, method, cfg, int(ckpt["iteration"]),
                         [(str(n), int(s)) for n, s in ckpt["obs_layout"]], float(ckpt["dt"]), path)

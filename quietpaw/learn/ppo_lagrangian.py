@@ -11,7 +11,7 @@ Loss minimized: -L_actor + value_coef (L_r + L_c) - entropy_coef H[pi].
 
 Scales. A_r and A_c are each standardized over the whole batch (zero mean, unit std)
 before eq. (8), so lambda weighs the two objectives in the same units whatever the cost's
-scale: lambda 1 means equal weight, lambda_max 5 leaves the reward 1/6. Normalizing only
+scale: lambda 1 means equal weight, lambda_max 1.5 leaves the reward 40 %. Normalizing only
 the combined advantage (as before the acoustic cost) let the cost's raw scale set the
 trade-off: on the acoustic cost the per-step cost is ~6x the per-step reward and its
 advantages larger still, so a multiplier of 1.1 already made standing still the best
@@ -20,7 +20,8 @@ morl) pass lambda = 0, so A = the standardized A_r, as before; their cost critic
 trained, for logging.
 Gradient norms are clipped per network (actor, reward critic, cost critic): cost returns
 are up to ~100x larger than reward returns, and one global clip would let the cost
-critic's gradient shrink the actor's step.
+critic's gradient shrink the actor's step. The explained variance of each critic (of its
+rollout values, on the returns they led to) says how far eq. (7) has come.
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ from torch import nn
 
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.config import PPOConfig
-from quietpaw.learn.storage import RolloutStorage
+from quietpaw.learn.storage import RolloutStorage, explained_variance
+
+# What `update` reports (means over minibatches, then the diagnostics), in metrics.csv order.
+LOSS_METRICS = ("surrogate_loss", "value_loss_reward", "value_loss_cost", "entropy", "kl", "clip_fraction")
+UPDATE_METRICS = (*LOSS_METRICS, "learning_rate", "action_std", "explained_variance_reward",
+                  "explained_variance_cost")
 
 
 def standardize(advantages: torch.Tensor) -> torch.Tensor:
@@ -66,13 +72,12 @@ class PPOLagrangian:
     def update(self, storage: RolloutStorage, lagrange: torch.Tensor,
                generator: torch.Generator | None = None) -> dict[str, float]:
         """One PPO-Lagrangian update on `storage` (returns computed); lagrange: lambda_i [N].
-        Returns the means over minibatches of the loss terms and diagnostics."""
+        Returns `UPDATE_METRICS`: the means over minibatches of the loss terms, and diagnostics."""
         cfg, model = self.cfg, self.model
         advantages = lagrangian_advantage(standardize(storage.reward_advantages),
                                           standardize(storage.cost_advantages), lagrange)
 
-        totals = dict.fromkeys(("surrogate_loss", "value_loss_reward", "value_loss_cost", "entropy",
-                                "kl", "clip_fraction"), 0.0)
+        totals = dict.fromkeys(LOSS_METRICS, 0.0)
         count = 0
         for mb in storage.minibatches(advantages, cfg.num_minibatches, cfg.num_epochs, generator):
             dist = model.distribution(mb.obs, mb.epsilon)
@@ -111,6 +116,8 @@ class PPOLagrangian:
         metrics = {k: v / count for k, v in totals.items()}
         metrics["learning_rate"] = self.learning_rate
         metrics["action_std"] = model.actor.log_std.exp().mean().item()
+        metrics["explained_variance_reward"] = explained_variance(storage.reward_values, storage.reward_returns)
+        metrics["explained_variance_cost"] = explained_variance(storage.cost_values, storage.cost_returns)
         return metrics
 
     def _adapt_learning_rate(self, kl: float) -> None:

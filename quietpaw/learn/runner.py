@@ -2,7 +2,8 @@
 
 Run directory layout:
     config.json     the TrainConfig (written at start, rewritten when a resume extends the run)
-    metrics.csv     one row per iteration (columns `COLUMNS`), appended as the run goes
+    metrics.csv     one row per iteration (columns `COLUMNS`: `trainer.METRICS` after the iteration's count,
+                    samples and wall time), appended as the run goes
     tensorboard/    the same metrics plus the env's episode terms, for TensorBoard
     last.pt         latest checkpoint (every checkpoint_interval iterations and at the end)
     best.pt         checkpoint with the lowest score so far on a fixed evaluation (`quietpaw.evaluate.probe`)
@@ -37,15 +38,9 @@ import numpy as np
 from quietpaw.config import TEMP_SUFFIX, ConfigError, atomic_write_bytes, from_dict, load_json, save_json, to_dict
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from quietpaw.learn.config import TrainConfig
-from quietpaw.learn.trainer import EPSILON_BINS, Trainer, bin_name
+from quietpaw.learn.trainer import METRICS, Trainer
 
-COLUMNS = (
-    "iteration", "env_steps", "wall_s", "reward_per_step", "episode_return", "cost_per_step", "episode_cost",
-    "cost_violation", "lagrange_mean", "lagrange_max", "tracking_error", "gait_reward_scale",
-    "surrogate_loss", "value_loss_reward", "value_loss_cost", "entropy", "kl", "clip_fraction",
-    "learning_rate", "action_std", "diverged", "collect_fps", "update_fps", "fps",
-    *(bin_name(lo, hi) for lo, hi in EPSILON_BINS),
-)
+COLUMNS = ("iteration", "env_steps", "wall_s", *METRICS)
 RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", "tensorboard")
 LOCK_FILE = ".lock"
 
@@ -94,18 +89,21 @@ class MetricsLog:
     """metrics.csv: a header, then one row per completed iteration."""
 
     def __init__(self, path: Path, keep_through: int | None) -> None:
-        """Start a new file, or (keep_through = k) keep the rows of iterations 1..k of the existing one."""
+        """Start a new file, or (keep_through = k) keep the rows of iterations 1..k of the existing one.
+        Kept rows are rewritten in today's `COLUMNS`: a file from before a column was added gets it empty."""
         self.path = path
         rows: list[str] = []
         if keep_through is not None and path.exists():
             with open(path, newline="") as f:
                 reader = csv.reader(f)
-                header = next(reader, None)
-                if header is not None and tuple(header) != COLUMNS:
+                header = next(reader, None) or list(COLUMNS)
+                unknown = [c for c in header if c not in COLUMNS]
+                if unknown or header[0] != COLUMNS[0]:
                     raise ConfigError(f"{path}: unexpected columns {header}; expected {list(COLUMNS)}")
                 for row in reader:
-                    if len(row) == len(COLUMNS) and row[0].isdigit() and int(row[0]) <= keep_through:
-                        rows.append(_csv_line(row))
+                    if len(row) == len(header) and row[0].isdigit() and int(row[0]) <= keep_through:
+                        values = dict(zip(header, row))
+                        rows.append(_csv_line([values.get(c, "") for c in COLUMNS]))
         atomic_write_bytes(path, (_csv_line(COLUMNS) + "".join(rows)).encode())
 
     def append(self, metrics: dict[str, float]) -> None:
@@ -157,11 +155,12 @@ class Runner:
 
     @classmethod
     def resume(cls, run_dir: str | Path, iterations: int | None = None, torch_threads: int | None = None,
-               physics_threads: int | None = None, checkpoint_interval: int | None = None) -> Runner:
+               physics_threads: int | None = None, checkpoint_interval: int | None = None,
+               device: str | None = None) -> Runner:
         """Continue the run in `run_dir` from last.pt with its saved config; `iterations` may extend
-        (not shorten) the run, and the thread counts and the checkpoint interval may change (they do not
-        change the results' meaning). A run stopped before its first checkpoint (config.json, no last.pt)
-        is started over from its config.json (`restarted`)."""
+        (not shorten) the run, and the thread counts, the checkpoint interval and the learner's device may
+        change (they do not change the results' meaning). A run stopped before its first checkpoint
+        (config.json, no last.pt) is started over from its config.json (`restarted`)."""
         run_dir = Path(run_dir)
         missing = FileNotFoundError(f"no run to resume in {run_dir} (neither last.pt nor config.json); start it "
                                     f"without --resume")
@@ -172,7 +171,7 @@ class Runner:
             if not ((run_dir / "last.pt").exists() or (run_dir / "config.json").is_file()):
                 raise missing
             changes = {"iterations": iterations, "torch_threads": torch_threads, "physics_threads": physics_threads,
-                       "checkpoint_interval": checkpoint_interval}
+                       "checkpoint_interval": checkpoint_interval, "device": device}
             changes = {k: v for k, v in changes.items() if v is not None}
             if not (run_dir / "last.pt").exists():
                 cfg = from_dict(TrainConfig, {**load_json(run_dir / "config.json"), **changes})
@@ -260,7 +259,7 @@ class Runner:
 
         trainer, env = self.trainer, self.env
         model = trainer.model
-        module = PolicyModule(model.obs_normalizer, model.actor, trainer.method.conditioning)
+        module = PolicyModule(model.obs_normalizer, model.actor, model.conditioning)
         policy = LoadedPolicy(module, trainer.method, self.cfg, iteration, list(env.obs_layout), env.dt,
                               self.run_dir / "last.pt")
         return probe(policy, self.cfg.probe, physics_threads=self.cfg.physics_threads)

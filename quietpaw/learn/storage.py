@@ -1,8 +1,9 @@
 """Rollout storage (paper Alg. 1, line 3): one iteration's transitions per environment, with GAE.
 
-Tensors are [T, N, ...] (T policy steps, N environments). Observations are stored
-normalized, as the networks saw them, so the first PPO epoch starts at ratio 1.
-Reward and cost each get their own GAE advantages and returns.
+Tensors are [T, N, ...] (T policy steps, N environments) on the learner's device. Observations
+are stored normalized, as the networks saw them, so the first PPO epoch starts at ratio 1.
+Reward and cost each get their own GAE advantages and returns; `bootstrap` folds the values of
+cut and ended episodes into a step's reward and cost before it is stored.
 """
 
 from __future__ import annotations
@@ -33,26 +34,26 @@ class RolloutStorage:
     """Buffers for `num_steps` steps of `num_envs` environments."""
 
     def __init__(self, num_steps: int, num_envs: int, num_obs: int, num_critic_obs: int,
-                 num_actions: int, epsilon: torch.Tensor) -> None:
+                 num_actions: int, epsilon: torch.Tensor, device: torch.device | str = "cpu") -> None:
         t, n = num_steps, num_envs
         self.num_steps, self.num_envs = t, n
-        self.epsilon = epsilon.float().clone()  # [N], fixed per environment
-        self.obs = torch.zeros(t, n, num_obs)
-        self.critic_obs = torch.zeros(t, n, num_critic_obs)
-        self.actions = torch.zeros(t, n, num_actions)
-        self.log_probs = torch.zeros(t, n)
-        self.action_mean = torch.zeros(t, n, num_actions)
-        self.action_std = torch.zeros(t, n, num_actions)
-        self.rewards = torch.zeros(t, n)
-        self.costs = torch.zeros(t, n)
-        self.dones = torch.zeros(t, n, dtype=torch.bool)
-        self.time_outs = torch.zeros(t, n, dtype=torch.bool)
-        self.reward_values = torch.zeros(t, n)
-        self.cost_values = torch.zeros(t, n)
-        self.reward_advantages = torch.zeros(t, n)
-        self.cost_advantages = torch.zeros(t, n)
-        self.reward_returns = torch.zeros(t, n)
-        self.cost_returns = torch.zeros(t, n)
+        self.epsilon = epsilon.float().clone().to(device)  # [N], fixed per environment
+        self.obs = torch.zeros(t, n, num_obs, device=device)
+        self.critic_obs = torch.zeros(t, n, num_critic_obs, device=device)
+        self.actions = torch.zeros(t, n, num_actions, device=device)
+        self.log_probs = torch.zeros(t, n, device=device)
+        self.action_mean = torch.zeros(t, n, num_actions, device=device)
+        self.action_std = torch.zeros(t, n, num_actions, device=device)
+        self.rewards = torch.zeros(t, n, device=device)
+        self.costs = torch.zeros(t, n, device=device)
+        self.dones = torch.zeros(t, n, dtype=torch.bool, device=device)
+        self.time_outs = torch.zeros(t, n, dtype=torch.bool, device=device)
+        self.reward_values = torch.zeros(t, n, device=device)
+        self.cost_values = torch.zeros(t, n, device=device)
+        self.reward_advantages = torch.zeros(t, n, device=device)
+        self.cost_advantages = torch.zeros(t, n, device=device)
+        self.reward_returns = torch.zeros(t, n, device=device)
+        self.cost_returns = torch.zeros(t, n, device=device)
         self.step = 0
 
     def add(self, obs: torch.Tensor, critic_obs: torch.Tensor, actions: torch.Tensor,
@@ -97,10 +98,34 @@ class RolloutStorage:
             "cost_returns": self.cost_returns.flatten(0, 1),
         }
         for _ in range(num_epochs):
-            order = torch.randperm(total, generator=generator)
+            order = torch.randperm(total, generator=generator).to(self.epsilon.device)  # a CPU generator
             for m in range(num_minibatches):
                 idx = order[m * size:(m + 1) * size]
                 yield Minibatch(**{k: v[idx] for k, v in flat.items()})
+
+
+def bootstrap(reward: torch.Tensor, cost: torch.Tensor, reward_value: torch.Tensor, cost_value: torch.Tensor,
+              time_out: torch.Tensor, fell: torch.Tensor, gamma: float, fall_cost: float
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The reward and cost [N] a step stores, given V_r(s_t), V_c(s_t) and its bool flags [N].
+
+    A time-out cuts an episode that would go on: its step adds gamma V(s_t) to reward and
+    cost, as if the episode continued with about the value of the state before the cut.
+    A fall (any other end of an episode) enters an absorbing state of cost `fall_cost` per
+    step forever after: its step's cost adds gamma fall_cost / (1 - gamma), its reward nothing.
+    `compute_returns` then treats both as done (no V(s_{t+1}) across the end).
+    """
+    time_out, fell = time_out.float(), fell.float()
+    fall_value = fall_cost / (1.0 - gamma)
+    return (reward + gamma * reward_value * time_out,
+            cost + gamma * (cost_value * time_out + fall_value * fell))
+
+
+def explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
+    """1 - Var(returns - values) / Var(returns): 1 for a critic that predicts its returns, <= 0 for one
+    no better than their mean (NaN when the returns do not vary)."""
+    var = returns.var()
+    return float(1.0 - (returns - values).var() / var) if float(var) > 0 else float("nan")
 
 
 def _gae(rewards: torch.Tensor, values: torch.Tensor, last_value: torch.Tensor, dones: torch.Tensor,

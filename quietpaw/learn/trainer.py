@@ -1,23 +1,33 @@
 """One training iteration of Alg. 1 (paper Sec. III-D): collect, update the PID multipliers, PPO-Lagrangian update.
 
-`Trainer` owns the networks, the optimizer, the multipliers and the rollout storage,
-and steps a `Go2Env`; it writes no files (the `Runner` does), so benchmarks reuse it.
+`Trainer` owns the networks, the optimizer, the multipliers and the rollout storage, and
+steps a `TaskEnv` (`quietpaw.task.env.Go2Env`); it writes no files (the `Runner` does), so
+benchmarks reuse it. Networks, storage and update live on `TrainConfig.device`; the
+environment takes and returns CPU tensors, moved at one place (`collect`). The PID
+multipliers, the per-env statistics and the RNG (action noise, minibatch order) stay on the
+CPU, so a seed draws the same numbers on any device.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
+from typing import TYPE_CHECKING, Protocol
 
 import torch
 
+from quietpaw.config import ConfigError
 from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.config import TrainConfig
-from quietpaw.learn.curriculum import gait_reward_scale
+from quietpaw.learn.conditioning import CONDITIONINGS
+from quietpaw.learn.config import DEVICE, TrainConfig
 from quietpaw.learn.lagrange import PIDLagrangian
-from quietpaw.learn.methods import assign_epsilon, get_method
-from quietpaw.learn.ppo_lagrangian import PPOLagrangian
-from quietpaw.learn.storage import RolloutStorage
+from quietpaw.learn.methods import get_method
+from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
+from quietpaw.learn.storage import RolloutStorage, bootstrap
+from quietpaw.task.curriculum import gait_reward_scale
+
+if TYPE_CHECKING:
+    from quietpaw.task.env import StepResult
 
 EPSILON_BINS = tuple((i / 5, (i + 1) / 5) for i in range(5))  # per-bin cost columns: [0, 0.2), ..., [0.8, 1]
 EPISODE_WINDOW = 100  # finished episodes kept for the rolling episode statistics
@@ -27,28 +37,88 @@ def bin_name(lo: float, hi: float) -> str:
     return f"cost_eps{lo:.1f}-{hi:.1f}"
 
 
-class Trainer:
-    """PPO-Lagrangian on `env` (a Go2Env with cfg.num_envs environments) for the method of `cfg`."""
+# The metrics of one iteration (`Trainer.iterate`), in metrics.csv order after its iteration columns.
+METRICS = ("reward_per_step", "episode_return", "cost_per_step", "episode_cost", "cost_violation", "lagrange_mean",
+           "lagrange_max", "tracking_error", "gait_reward_scale", *UPDATE_METRICS, "diverged", "collect_fps",
+           "update_fps", "fps", *(bin_name(lo, hi) for lo, hi in EPSILON_BINS))
 
-    def __init__(self, cfg: TrainConfig, env) -> None:
+
+class TaskEnv(Protocol):
+    """What `Trainer` needs of an environment: N environments stepped together, CPU tensors in and out."""
+
+    num_envs: int
+    num_obs: int  # actor observation width
+    num_critic_obs: int  # critic (privileged) observation width
+    num_actions: int
+
+    def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset all environments; the first (actor, critic) observations."""
+
+    def step(self, actions: torch.Tensor) -> StepResult:
+        """One policy step of actions [N, num_actions]; info holds "tracking_error", "diverged",
+        "episode" (means over the episodes that ended) and "episode_cost" (NaN where none ended)."""
+
+    def set_gait_reward_scale(self, scale: float) -> None:
+        """The gait-reward curriculum's multiplier for the coming iteration."""
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
+
+
+def learner_device(name: str) -> torch.device:
+    """The torch device `name` ("cpu", "cuda", "cuda:K"); ConfigError when it is a GPU this machine lacks."""
+    if DEVICE.fullmatch(name) is None:
+        raise ConfigError(f"device = {name!r}: expected 'cpu', 'cuda' or 'cuda:K'")
+    device = torch.device(name)
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            why = "this torch has no CUDA support" if torch.version.cuda is None else "no GPU is visible"
+            raise ConfigError(f"device = {name!r}: CUDA is not available ({why}); train with --device cpu")
+        if (device.index or 0) >= torch.cuda.device_count():
+            raise ConfigError(f"device = {name!r}: only {torch.cuda.device_count()} GPU(s) visible")
+    return device
+
+
+def assign_epsilon(cfg: TrainConfig) -> torch.Tensor:
+    """Constraint level of each environment [num_envs].
+
+    uniform: eps_i = i / (N - 1), spread over [0, 1] (paper Sec. III-D);
+    fixed: cfg.epsilon everywhere (one Oracle SafeRL policy);
+    none: NaN (the method has no constraint level; no network or controller reads it).
+    """
+    assignment, n = get_method(cfg.method).epsilon_assignment, cfg.num_envs
+    if assignment == "uniform":
+        return torch.linspace(0.0, 1.0, n)
+    if assignment == "fixed":
+        return torch.full((n,), float(cfg.epsilon))
+    return torch.full((n,), float("nan"))
+
+
+class Trainer:
+    """PPO-Lagrangian on `env` (cfg.num_envs environments) for the method of `cfg`, on cfg.device."""
+
+    def __init__(self, cfg: TrainConfig, env: TaskEnv) -> None:
         if env.num_envs != cfg.num_envs:
             raise ValueError(f"env has {env.num_envs} environments, config expects num_envs = {cfg.num_envs}")
+        self.device = learner_device(cfg.device)
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
         self.cfg, self.env = cfg, env
         self.method = get_method(cfg.method)
-        self.epsilon = assign_epsilon(cfg)
-        self.model = ActorCritic(self.method.conditioning, env.num_obs, env.num_critic_obs, env.num_actions,
-                                 cfg.network, cfg.ppo.init_action_std, cfg.ppo.normalize_observations)
+        self.epsilon = assign_epsilon(cfg)  # [N] on the CPU; the storage holds the device copy
+        self.model = ActorCritic(CONDITIONINGS[self.method.conditioning], env.num_obs, env.num_critic_obs,
+                                 env.num_actions, cfg.network, cfg.ppo.init_action_std,
+                                 cfg.ppo.normalize_observations).to(self.device)
         self.ppo = PPOLagrangian(self.model, cfg.ppo)
         self.lagrange = None
         if self.method.constrained:
             self.lagrange = PIDLagrangian(cfg.lagrange, self.epsilon[:1] if self.method.shared_lagrange
                                           else self.epsilon, self.cost_level)
         self.storage = RolloutStorage(cfg.ppo.num_steps, cfg.num_envs, env.num_obs, env.num_critic_obs,
-                                      env.num_actions, self.epsilon)
+                                      env.num_actions, self.epsilon, self.device)
         self.generator = torch.Generator().manual_seed(cfg.seed)  # action noise and minibatch order
-        self.obs, self.critic_obs = env.reset()
+        self.obs, self.critic_obs = (o.to(self.device) for o in env.reset())
         self.episode_returns: deque[float] = deque(maxlen=EPISODE_WINDOW)
         self.episode_costs: deque[float] = deque(maxlen=EPISODE_WINDOW)
         self.episode_return = torch.zeros(cfg.num_envs)
@@ -73,8 +143,7 @@ class Trainer:
     def collect(self) -> dict:
         """Fill the storage with num_steps steps of every env (sampled actions) and compute GAE.
         Returns rollout statistics; "env_cost" [N] is each env's mean per-step cost c_t."""
-        cfg, env, model, st = self.cfg, self.env, self.model, self.storage
-        gamma = cfg.ppo.gamma
+        cfg, env, model, st, device = self.cfg, self.env, self.model, self.storage, self.device
         st.clear()
         env_cost = torch.zeros(cfg.num_envs)
         reward_sum = tracking_sum = 0.0
@@ -83,22 +152,20 @@ class Trainer:
         episode_count = 0
         for _ in range(cfg.ppo.num_steps):
             obs_n, critic_obs_n = model.normalize(self.obs, self.critic_obs, update=True)
-            dist = model.distribution(obs_n, self.epsilon)
-            actions = dist.mean + dist.stddev * torch.randn(dist.mean.shape, generator=self.generator)
+            dist = model.distribution(obs_n, st.epsilon)
+            noise = torch.randn(dist.mean.shape, generator=self.generator).to(device)
+            actions = dist.mean + dist.stddev * noise
             log_probs = dist.log_prob(actions).sum(-1)
-            reward_value, cost_value = model.values(critic_obs_n, self.epsilon)
-            s = env.step(actions)
-            reward = s.reward - cfg.cost_weight * s.cost if self.method.cost_in_reward else s.reward
-            # time-out bootstrapping: a cut (not ended) episode continues with value ~ V(s);
-            # a fall continues as an absorbing state of cost fall_cost per step
-            time_out = s.time_out.float()
-            fell = (s.done & ~s.time_out).float()
-            fall_value = cfg.lagrange.fall_cost / (1.0 - gamma)
-            st.add(obs_n, critic_obs_n, actions, log_probs, dist.mean, dist.stddev,
-                   reward + gamma * reward_value * time_out,
-                   s.cost + gamma * (cost_value * time_out + fall_value * fell),
-                   s.done, s.time_out, reward_value, cost_value)
-            self.obs, self.critic_obs = s.obs, s.critic_obs
+            reward_value, cost_value = model.values(critic_obs_n, st.epsilon)
+            s = env.step(actions.cpu())  # the one boundary: CPU tensors out and back
+            reward, cost, done, time_out = (t.to(device) for t in (s.reward, s.cost, s.done, s.time_out))
+            if self.method.takes_cost_weight:
+                reward = reward - cfg.cost_weight * cost
+            reward, cost = bootstrap(reward, cost, reward_value, cost_value, time_out, done & ~time_out,
+                                     cfg.ppo.gamma, cfg.ppo.fall_cost)
+            st.add(obs_n, critic_obs_n, actions, log_probs, dist.mean, dist.stddev, reward, cost, done, time_out,
+                   reward_value, cost_value)
+            self.obs, self.critic_obs = s.obs.to(device), s.critic_obs.to(device)
 
             env_cost += s.cost
             reward_sum += float(s.reward.mean())
@@ -115,8 +182,8 @@ class Trainer:
                 ended_cost = s.info["episode_cost"]
                 self.episode_costs.extend(ended_cost[~torch.isnan(ended_cost)].tolist())
         obs_n, critic_obs_n = model.normalize(self.obs, self.critic_obs, update=False)
-        last_reward_value, last_cost_value = model.values(critic_obs_n, self.epsilon)
-        st.compute_returns(last_reward_value, last_cost_value, gamma, cfg.ppo.gae_lambda)
+        last_reward_value, last_cost_value = model.values(critic_obs_n, st.epsilon)
+        st.compute_returns(last_reward_value, last_cost_value, cfg.ppo.gamma, cfg.ppo.gae_lambda)
         steps = cfg.ppo.num_steps
         return {"env_cost": env_cost / steps, "reward_per_step": reward_sum / steps,
                 "tracking_error": tracking_sum / steps, "diverged": diverged,
@@ -133,7 +200,7 @@ class Trainer:
         t1 = time.perf_counter()
         env_cost = rollout["env_cost"]
         lagrange = self.update_lagrange(env_cost)
-        losses = self.ppo.update(self.storage, lagrange, self.generator)
+        losses = self.ppo.update(self.storage, lagrange.to(self.device), self.generator)
         t2 = time.perf_counter()
 
         samples = cfg.num_envs * cfg.ppo.num_steps

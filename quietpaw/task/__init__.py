@@ -1,1 +1,1 @@
-"""The locomotion task (paper Sec. III-A, IV-A): commands, gait, observations, rewards, the noise cost."""
+"""The locomotion task (paper Sec. III-A, IV-A): commands, gait, curricula, observations, rewards, the noise cost."""

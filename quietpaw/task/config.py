@@ -1,17 +1,21 @@
 """Configuration of the Go2 noise-aware locomotion task (paper Sec. III-A, IV-A) as data.
 
 `EnvConfig` gathers the typed term configs: simulation, terrain, commands, observations,
-rewards, the noise cost and domain randomization. It is saved with every run.
+rewards, the noise cost and domain randomization. It is saved with every run. It also
+says what a deployed policy must be driven with (`joint_action_scale`, `command_defaults`,
+`policy_dt`); the environment and the export (`quietpaw.deploy.export`) both read them here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from quietpaw.config import ConfigError
-from quietpaw.sim.go2 import SimConfig
+from quietpaw.sim.go2 import JOINT_PARTS, SimConfig
 from quietpaw.sim.terrain import TerrainConfig, check_kind
-from quietpaw.task.commands import CommandConfig
+from quietpaw.task.commands import CommandConfig, CommandSampler
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.observations import ObservationConfig
 from quietpaw.task.randomization import RandomizationConfig
@@ -58,6 +62,20 @@ class EnvConfig:
     @property
     def policy_dt(self) -> float:
         return self.sim.timestep_s * self.sim.decimation
+
+    @property
+    def joint_action_scale(self) -> np.ndarray:
+        """Radians per unit action of each joint (12,), in `go2.JOINT_NAMES` order: action_scale,
+        times hip_scale for the hip joints."""
+        scale = np.full(12, self.action_scale)
+        scale[JOINT_PARTS.index("hip")::len(JOINT_PARTS)] *= self.hip_scale
+        return scale
+
+    @property
+    def command_defaults(self) -> np.ndarray:
+        """The command vector (`commands.COMMAND_NAMES`) of standing still: zero velocity, the gait at
+        the middle of its ranges (what evaluation holds, `CommandSampler.fixed`)."""
+        return CommandSampler(self.commands, np.random.default_rng(0)).fixed(1, 0.0)[0]
 
     def evaluation(self) -> "EnvConfig":
         """A copy for evaluation: no randomization, no observation noise."""

@@ -21,6 +21,8 @@ from quietpaw.task import commands as C
 from quietpaw.task import cost as cost_mod
 from quietpaw.task import gait, observations, randomization, rewards
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.episodes import EpisodeStatistics
+from quietpaw.task.kinematics import Kinematics, feet_in_yaw_frame
 
 _THIGHS = np.array([i for i, b in enumerate(go2.TOUCH_BODIES) if b == "base" or b.endswith("thigh")])
 _HIPS = np.array([i for i, b in enumerate(go2.TOUCH_BODIES) if b.endswith("hip")])
@@ -37,18 +39,6 @@ class StepResult:
     done: torch.Tensor
     time_out: torch.Tensor
     info: dict
-
-
-def quat_rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate world vectors v (N, 3) into the frames of unit quaternions q (N, 4) wxyz."""
-    w, xyz = q[:, :1], q[:, 1:]
-    t = 2.0 * np.cross(xyz, v)
-    return v - w * t + np.cross(xyz, t)
-
-
-def yaw_of(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q.T
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 class Go2Env:
@@ -75,8 +65,7 @@ class Go2Env:
         self.num_critic_obs = sum(s for _, s in self.critic_layout)
         self.num_actions = 12
         self.default_joint_pos = go2.DEFAULT_JOINT_POS.copy()
-        self.action_scale = np.full(12, cfg.action_scale)
-        self.action_scale[0::3] *= cfg.hip_scale
+        self.action_scale = cfg.joint_action_scale
         lo, hi = engine.joint_range.T
         mid, half = (lo + hi) / 2, (hi - lo) / 2 * cfg.rewards.soft_joint_limit
         self.joint_lo, self.joint_hi = mid - half, mid + half
@@ -103,10 +92,7 @@ class Go2Env:
         self.friction = np.full(N, engine.nominal_friction)
         self.payload = np.zeros(N)
         self.latency = np.zeros(N, dtype=np.int64)
-        self._ep_cost = np.zeros(N)
-        self._ep_reward = np.zeros(N)
-        self._ep_tracking = np.zeros(N)
-        self._ep_terms = {n: np.zeros(N) for n in self.reward_names}
+        self.episodes = EpisodeStatistics(cfg, N, self.reward_names, self.commands_sampler)
         self.diverged_total = 0
         if cfg.randomization.enabled:
             static = randomization.sample_static(cfg.randomization, N, self.rng)
@@ -139,95 +125,34 @@ class Go2Env:
         self._set_gait(np.arange(n))
 
     def step(self, actions: torch.Tensor) -> StepResult:
+        """One policy step of every environment: simulate the actions, the noise cost of Eq. (1) from
+        every substep, the rewards, episode ends (and their resets), interval events, observations."""
         cfg = self.cfg
-        a = np.asarray(actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 12):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {a.shape}")
-        finite = np.isfinite(a)
-        nan_actions = int((~finite).any(axis=1).sum())  # environments given a NaN or infinite action: zeroed
-        a = np.clip(np.where(finite, a, 0.0), -cfg.clip_actions, cfg.clip_actions)
+        a, nan_actions = self._check_actions(actions)
         self.last_last_actions, self.last_actions, self.actions = self.last_actions, self.actions, a
         targets = self.default_joint_pos + self.action_scale * a
-
-        sub = self.engine.step(targets, self.latency if cfg.randomization.enabled else None)
-        st = self.engine.state()
+        sub, st = self._simulate(targets)
         diverged = sub.diverged
-        if diverged.any():  # keep NaNs out of every statistic; these envs are reset below
-            st = _sanitize(st, diverged)
-            for arr in (sub.contact_force, sub.normal_force, sub.foot_vel, sub.foot_pos):
-                arr[diverged] = 0.0
-
-        # -- noise cost (SPEC Sec. 2) from every substep -----------------------------
-        events = cost_mod.foot_events(sub.contact, sub.foot_vel, sub.normal_force, self.prev_contact,
-                                      self.prev_foot_vel, self.engine.mass + self.payload, sub.ground_normal)
-        cost, substep_cost = cost_mod.step_cost(cfg.cost, events, sub.contact, sub.contact_force,
-                                                self.engine.physics_dt)
-        self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
-        self.last_substeps, self.last_events, self.last_substep_cost = sub, events, substep_cost
-        self.last_state = st
-
-        # -- gait clock --------------------------------------------------------------
+        cost = self._noise_cost(sub)
         self.clock += self.dt * self.commands[:, C.FREQ]
-        phases = gait.foot_phases(self.clock, self.foot_offsets)
-
-        # -- rewards -----------------------------------------------------------------
-        gravity_b = quat_rotate_inverse(st.base_quat, np.broadcast_to([0.0, 0.0, -1.0], (self.num_envs, 3)))
-        lin_vel_b = quat_rotate_inverse(st.base_quat, st.base_lin_vel)
-        foot_pos = sub.foot_pos[:, -1]
-        ground_feet = self.engine.ground_height(foot_pos[..., :2])
-        base_height = st.base_pos[:, 2] - self.engine.ground_height(st.base_pos[:, None, :2])[:, 0]
-        yaw = yaw_of(st.base_quat)
-        cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        rel = foot_pos[..., :2] - st.base_pos[:, None, :2]
-        foot_pos_yaw = np.stack([cy * rel[..., 0] + sy * rel[..., 1], -sy * rel[..., 0] + cy * rel[..., 1]], -1)
-        self.foot_force = sub.contact_force[:, -1]
-        torques = np.clip(cfg.sim.kp * (targets - st.joint_pos) - cfg.sim.kd * st.joint_vel,
-                          -self.torque_limit, self.torque_limit)
-        inputs = rewards.RewardInputs(
-            commands=self.commands, lin_vel_b=lin_vel_b, ang_vel_b=st.base_ang_vel, gravity_b=gravity_b,
-            base_height=base_height, foot_force=self.foot_force, foot_contact=sub.contact[:, -1],
-            foot_vel_w=sub.foot_vel[:, -1], foot_height=foot_pos[..., 2] - ground_feet, foot_pos_yaw=foot_pos_yaw,
-            phases=phases, desired_contact=gait.desired_contact(phases, self.commands[:, C.DURATION], cfg.kappa),
-            joint_pos=st.joint_pos, joint_vel=st.joint_vel, joint_acc=(st.joint_vel - self.last_joint_vel) / self.dt,
-            torques=torques, actions=a, last_actions=self.last_actions, last_last_actions=self.last_last_actions,
-            collision=sub.body_touch[:, _HIPS].sum(1), joint_lo=self.joint_lo, joint_hi=self.joint_hi,
-        )
-        values = rewards.term_values(cfg.rewards, inputs, self.reward_names)
-        reward, scaled = rewards.combine(cfg.rewards, values, self.dt, self.gait_scale)
-        self.last_joint_vel = st.joint_vel
-        tracking = np.linalg.norm(self.commands[:, C.VX:C.VY + 1] - lin_vel_b[:, :2], axis=1)
+        kin = Kinematics.of(st, self.engine.ground_height)
+        reward, scaled = self._rewards(sub, st, kin, targets)
+        tracking = np.linalg.norm(self.commands[:, C.VX:C.VY + 1] - kin.lin_vel_b[:, :2], axis=1)
         reward[diverged] = 0.0
         cost[diverged] = 0.0
 
         # -- terminations and episode statistics --------------------------------------
         self.episode_steps += 1
-        fell = sub.body_touch[:, _THIGHS].any(1) | (gravity_b[:, 2] > -np.cos(cfg.max_tilt))
+        fell = sub.body_touch[:, _THIGHS].any(1) | (kin.gravity_b[:, 2] > -np.cos(cfg.max_tilt))
         time_out = self.episode_steps >= self.max_episode_steps
         done = fell | time_out | diverged
-        self._ep_cost += cost
-        self._ep_reward += reward
-        self._ep_tracking += tracking
-        for n in self.reward_names:
-            self._ep_terms[n] += scaled[n]
+        self.episodes.add(cost, reward, tracking, scaled)
         info = {"tracking_error": torch.from_numpy(tracking.astype(np.float32)),
                 "diverged": int(diverged.sum()), "nan_actions": nan_actions, "episode": {}}
         episode_mean_cost = np.full(self.num_envs, np.nan)  # mean c_t of the episodes that ended
         ids = np.flatnonzero(done)
         if ids.size:
-            steps = self.episode_steps[ids]
-            episode_mean_cost[ids] = self._ep_cost[ids] / steps
-            ep = {"cost": float(cfg.cost.normalized(episode_mean_cost[ids]).mean()),
-                  "return": float(self._ep_reward[ids].mean()),
-                  "tracking_error": float((self._ep_tracking[ids] / steps).mean()),
-                  "length_s": float((steps * self.dt).mean()),
-                  "fall": float(fell[ids].mean())}
-            for n in self.reward_names:
-                ep[f"rew/{n}"] = float((self._ep_terms[n][ids] / (steps * self.dt)).mean())
-            if "tracking_lin_vel" in self._ep_terms:  # command curriculum: mean kernel in [0, 1]
-                kernel = self._ep_terms["tracking_lin_vel"][ids] / (steps * self.dt * cfg.rewards.tracking_lin_vel)
-                self.commands_sampler.record_episodes(kernel)
-            ep["curriculum/vx_max"] = self.commands_sampler.vx_range[1]
-            info["episode"] = ep
+            info["episode"], episode_mean_cost[ids] = self.episodes.end(ids, self.episode_steps[ids], fell[ids])
             self.diverged_total += int(diverged.sum())
             self._reset_envs(ids)
         # c_hat, the normalized episode cost epsilon is compared with, and the mean c_t it comes from
@@ -235,22 +160,8 @@ class Go2Env:
         info["episode_mean_cost"] = torch.from_numpy(episode_mean_cost)
         info["fell"] = torch.from_numpy(fell & ~time_out)
 
-        # -- commands and pushes ------------------------------------------------------
-        self.command_timer -= self.dt
-        if self._fixed_command is None:
-            resample = np.flatnonzero(self.command_timer <= 0)
-            if resample.size:
-                self._sample_commands(resample)
-        if cfg.randomization.enabled:
-            self.push_timer -= self.dt
-            push = np.flatnonzero(self.push_timer <= 0)
-            if push.size:
-                kick = np.zeros((push.size, 3))
-                kick[:, :2] = self.rng.uniform(-1, 1, (push.size, 2)) * cfg.randomization.push_velocity
-                self.engine.push(push, kick)
-                self.push_timer[push] = cfg.randomization.push_interval_s
-
-        obs, critic_obs = self._observe(self.engine.state() if ids.size else st, gravity_b if not ids.size else None)
+        self._interval_events()
+        obs, critic_obs = self._observe(self.engine.state()) if ids.size else self._observe(st, kin)
         return StepResult(obs, critic_obs, torch.from_numpy(reward.astype(np.float32)),
                           torch.from_numpy(cost.astype(np.float32)), torch.from_numpy(done),
                           torch.from_numpy(time_out & ~fell & ~diverged), info)
@@ -266,17 +177,91 @@ class Go2Env:
         self.engine.close()
 
     # -- internals ---------------------------------------------------------------------
-    def _observe(self, st: State, gravity_b: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        if gravity_b is None:
-            gravity_b = quat_rotate_inverse(st.base_quat, np.broadcast_to([0.0, 0.0, -1.0], (self.num_envs, 3)))
+    def _check_actions(self, actions: torch.Tensor) -> tuple[np.ndarray, int]:
+        """The actions as float64 (N, 12), non-finite entries zeroed and all clipped to +- clip_actions;
+        and how many environments had a NaN or infinite action."""
+        if isinstance(actions, torch.Tensor):
+            actions = actions.detach().cpu().numpy()
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 12):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {a.shape}")
+        finite = np.isfinite(a)
+        clip = self.cfg.clip_actions
+        return np.clip(np.where(finite, a, 0.0), -clip, clip), int((~finite).any(axis=1).sum())
+
+    def _simulate(self, targets: np.ndarray) -> tuple[Substeps, State]:
+        """Step the physics with joint targets (N, 12); the substeps and the state after them, with the
+        NaNs of diverged environments (reset at the end of this step) kept out of every statistic."""
+        sub = self.engine.step(targets, self.latency if self.cfg.randomization.enabled else None)
+        st = self.engine.state()
+        if sub.diverged.any():
+            st = _sanitize(st, sub.diverged)
+            for arr in (sub.contact_force, sub.normal_force, sub.foot_vel, sub.foot_pos):
+                arr[sub.diverged] = 0.0
+        self.last_substeps, self.last_state = sub, st
+        return sub, st
+
+    def _noise_cost(self, sub: Substeps) -> np.ndarray:
+        """c_t (N,) of Eq. (1) (SPEC Sec. 2) from every substep's foot events."""
+        events = cost_mod.foot_events(sub.contact, sub.foot_vel, sub.normal_force, self.prev_contact,
+                                      self.prev_foot_vel, self.engine.mass + self.payload, sub.ground_normal)
+        cost, substep_cost = cost_mod.step_cost(self.cfg.cost, events, sub.contact, sub.contact_force,
+                                                self.engine.physics_dt)
+        self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
+        self.last_events, self.last_substep_cost = events, substep_cost
+        return cost
+
+    def _rewards(self, sub: Substeps, st: State, kin: Kinematics, targets: np.ndarray):
+        """r_t (N,) and the scaled terms (`rewards.combine`) of this step."""
+        cfg = self.cfg
+        phases = gait.foot_phases(self.clock, self.foot_offsets)
+        foot_pos = sub.foot_pos[:, -1]
+        self.foot_force = sub.contact_force[:, -1]
+        torques = np.clip(cfg.sim.kp * (targets - st.joint_pos) - cfg.sim.kd * st.joint_vel,
+                          -self.torque_limit, self.torque_limit)
+        inputs = rewards.RewardInputs(
+            commands=self.commands, lin_vel_b=kin.lin_vel_b, ang_vel_b=st.base_ang_vel, gravity_b=kin.gravity_b,
+            base_height=kin.base_height, foot_force=self.foot_force, foot_contact=sub.contact[:, -1],
+            foot_vel_w=sub.foot_vel[:, -1], foot_height=foot_pos[..., 2] - self.engine.ground_height(foot_pos[..., :2]),
+            foot_pos_yaw=feet_in_yaw_frame(st, foot_pos), phases=phases,
+            desired_contact=gait.desired_contact(phases, self.commands[:, C.DURATION], cfg.kappa),
+            joint_pos=st.joint_pos, joint_vel=st.joint_vel, joint_acc=(st.joint_vel - self.last_joint_vel) / self.dt,
+            torques=torques, actions=self.actions, last_actions=self.last_actions,
+            last_last_actions=self.last_last_actions, collision=sub.body_touch[:, _HIPS].sum(1),
+            joint_lo=self.joint_lo, joint_hi=self.joint_hi,
+        )
+        self.last_joint_vel = st.joint_vel
+        values = rewards.term_values(cfg.rewards, inputs, self.reward_names)
+        return rewards.combine(cfg.rewards, values, self.dt, self.gait_scale)
+
+    def _interval_events(self) -> None:
+        """Timed events after the step: command resampling (unless commands are fixed), pushes (randomization)."""
+        cfg = self.cfg
+        self.command_timer -= self.dt
+        if self._fixed_command is None:
+            resample = np.flatnonzero(self.command_timer <= 0)
+            if resample.size:
+                self._sample_commands(resample)
+        if cfg.randomization.enabled:
+            self.push_timer -= self.dt
+            push = np.flatnonzero(self.push_timer <= 0)
+            if push.size:
+                kick = np.zeros((push.size, 3))
+                kick[:, :2] = self.rng.uniform(-1, 1, (push.size, 2)) * cfg.randomization.push_velocity
+                self.engine.push(push, kick)
+                self.push_timer[push] = cfg.randomization.push_interval_s
+
+    def _observe(self, st: State, kin: Kinematics | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(actor, critic) observations of state `st` (`kin`: its kinematics, if already derived)."""
+        if kin is None:
+            kin = Kinematics.of(st, self.engine.ground_height)
         phases = gait.foot_phases(self.clock, self.foot_offsets)
         values = {
-            "projected_gravity": gravity_b, "base_ang_vel": st.base_ang_vel, "command": self.commands,
+            "projected_gravity": kin.gravity_b, "base_ang_vel": st.base_ang_vel, "command": self.commands,
             "joint_pos": st.joint_pos - self.default_joint_pos, "joint_vel": st.joint_vel,
             "last_action": self.actions, "gait_clock": gait.clock_observation(phases),
-            "base_lin_vel": quat_rotate_inverse(st.base_quat, st.base_lin_vel), "foot_force": self.foot_force,
-            "friction": self.friction, "payload": self.payload,
-            "base_height": st.base_pos[:, 2] - self.engine.ground_height(st.base_pos[:, None, :2])[:, 0],
+            "base_lin_vel": kin.lin_vel_b, "foot_force": self.foot_force,
+            "friction": self.friction, "payload": self.payload, "base_height": kin.base_height,
         }
         critic = observations.build(self.critic_layout, values)
         actor = critic[:, :self.num_obs]
@@ -308,9 +293,7 @@ class Go2Env:
             arr[ids] = 0.0
         self.prev_contact[ids] = False
         self.episode_steps[ids] = 0
-        self._ep_cost[ids] = self._ep_reward[ids] = self._ep_tracking[ids] = 0.0
-        for v in self._ep_terms.values():
-            v[ids] = 0.0
+        self.episodes.clear(ids)
         self.clock[ids] = 0.0
         if self._fixed_command is None:
             self._sample_commands(ids)

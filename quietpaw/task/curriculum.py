@@ -1,0 +1,44 @@
+"""Gait-reward curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay towards quiet walking.
+
+It sits beside the command curriculum (`commands.CommandSampler`, which widens the vx range as
+tracking improves): both shape the task over a run, the learner only reports its iteration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from quietpaw.config import ConfigError
+
+
+@dataclass
+class CurriculumConfig:
+    """Two-stage curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay.
+
+    scale(k) = final_scale + (1 - final_scale) * (1 - sigmoid((k - c) / w)) with
+    c = centre_fraction * iterations and w = width_fraction * iterations (k: iteration).
+    """
+
+    centre_fraction: float = 0.2  # decay centre as a fraction of the run (paper: 2k of 10k)
+    width_fraction: float = 0.02  # sigmoid width w as a fraction of the run; 95% -> 5% takes ~6 w
+    final_scale: float = 0.0  # gait-reward multiplier reached at the end of the decay
+
+    def __post_init__(self) -> None:
+        for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and lo <= value <= 1.0):
+                raise ConfigError(f"curriculum.{name} = {value!r}: expected a number in [{lo}, 1.0]")
+
+
+def gait_reward_scale(cfg: CurriculumConfig, iteration: int, iterations: int) -> float:
+    """Multiplier in [final_scale, 1] of the gait reward terms at `iteration` of a run of `iterations`.
+
+    1 - sigmoid((k - c) / w), c = centre_fraction * iterations, w = width_fraction * iterations,
+    rescaled to end at `final_scale`; the centre moves with the run length (2k of the paper's 10k).
+    """
+    centre = cfg.centre_fraction * iterations
+    width = max(cfg.width_fraction * iterations, 1e-9)
+    z = (iteration - centre) / width
+    decay = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
+    return cfg.final_scale + (1.0 - cfg.final_scale) * decay
