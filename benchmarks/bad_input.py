@@ -64,6 +64,15 @@ CASES: list[tuple[str, list[str], str]] = [
     ("train", ["--method", "ppo", "--run-dir", "a-file.txt", "--iterations", "1", *SMALL], "refuse"),
     ("train", ["--method", "ppo", "--run-dir", "{RO}/run", "--iterations", "1", *SMALL], "refuse"),
     ("train", ["--method", "ppo", "--run-dir", "run-unstarted", "--resume", "--iterations", "1", *SMALL], "accept"),
+    # config overrides (issue 16): a wrong name, a wrong type, a value out of range, one on a resume, a missing
+    # --config file, a bad --video-every
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t0", "--ppo.learning-rat", "3e-4", *SMALL],
+     "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t0", "--lagrange.kp", "abc", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t0", "--lagrange.kp", "-1", *SMALL], "refuse"),
+    ("train", ["--method", "ppo", "--run-dir", "run-ppo", "--resume", "--ppo.clip", "0.1", *SMALL], "refuse"),
+    ("train", ["--config", "nowhere.json", "--run-dir", "t0", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t0", "--video-every", "0", *SMALL], "refuse"),
     # -- eval -----------------------------------------------------------------------------------
     ("eval", ["nowhere", "--out", "ev"], "refuse"),
     ("eval", ["an-empty-dir", "--out", "ev"], "refuse"),

@@ -84,13 +84,13 @@ def grid_monotone(eval_csv: str, results: list) -> None:
     falls = 0.0
     for rows in cells.values():
         rows.sort(key=lambda r: float(r["epsilon"]))
-        for a, b in zip(rows, rows[1:]):  # a: lower epsilon; its noise must not exceed b's
-            worst_cost = max(worst_cost, float(a["cost"]) - float(b["cost"]))
-            if a["db_a"] and b["db_a"]:
-                worst_db = max(worst_db, float(a["db_a"]) - float(b["db_a"]))
-        for r in rows:
-            falls = max(falls, float(r["fall_rate"]))
-            worst_sem = max(worst_sem, float(r["cost_std"]) / math.sqrt(float(r["episodes"])))
+        for i, a in enumerate(rows):  # a: the lower epsilon; its noise must not exceed any higher epsilon's
+            for b in rows[i + 1:]:
+                worst_cost = max(worst_cost, float(a["cost"]) - float(b["cost"]))
+                if a["db_a"] and b["db_a"]:
+                    worst_db = max(worst_db, float(a["db_a"]) - float(b["db_a"]))
+            falls = max(falls, float(a["fall_rate"]))
+            worst_sem = max(worst_sem, float(a["cost_std"]) / math.sqrt(float(a["episodes"])))
     check(results, f"grid: largest rise of c_hat as epsilon falls (<= {COST_TOL})", worst_cost, worst_cost <= COST_TOL)
     check(results, f"grid: largest rise of dB(A) as epsilon falls (<= {DB_TOL})", worst_db, worst_db <= DB_TOL)
     check(results, f"grid: largest std of the mean of c_hat (< {COST_TOL})", worst_sem, worst_sem < COST_TOL)

@@ -35,6 +35,17 @@ def to_dict(cfg: Any) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+def flatten(data: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested dicts as one dict of dotted names (`{"ppo": {"clip": 0.2}}` -> `{"ppo.clip": 0.2}`)."""
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
 def from_dict(cls: type[T], data: dict, path: str = "") -> T:
     """Build dataclass `cls` from `data`, recursively; unknown keys raise ConfigError."""
     if not isinstance(data, dict):

@@ -194,7 +194,8 @@ def test_the_shipped_policy_directory_exports_as_it_is(tmp_path):
     result = export_run(shipped, tmp_path / "out")
     assert result.max_abs_error < 1e-4
     policy = load_exported(tmp_path / "out")
-    assert policy.contract.noise_cost["form"] == "monotone"  # the cost it was trained on, with its constants
+    cost = policy.contract.noise_cost  # the cost it was trained on, with its constants
+    assert cost["form"] == "acoustic" and cost["e_ref"] == 2.2 and cost["delta_l_db"] == 20.0
 
 
 def test_the_onnx_file_describes_itself_and_a_disagreeing_policy_json_is_refused(tmp_path):

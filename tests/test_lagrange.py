@@ -13,7 +13,7 @@ def run(pid: PIDLagrangian, cost: list[float], iterations: int) -> list[torch.Te
 
 
 def test_multiplier_rises_over_its_own_epsilon_and_falls_back_to_zero():
-    pid = PIDLagrangian(LagrangeConfig(), torch.tensor([0.1, 0.4, 0.9]))
+    pid = PIDLagrangian(LagrangeConfig(lambda_max=10.0), torch.tensor([0.1, 0.4, 0.9]))  # cap out of reach
     rising = torch.stack(run(pid, [0.6, 0.6, 0.6], 60))
     # envs 0 and 1 violate (0.6 > eps): their lambda keeps growing; env 2 (eps 0.9) never does
     assert (rising[10:, :2].diff(dim=0) > 0).all()

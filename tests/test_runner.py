@@ -163,8 +163,8 @@ def test_a_config_saved_with_lagrange_fall_cost_loads_with_it_in_ppo():
     data["lagrange"]["fall_cost"] = 0.25  # as runs saved it before fall_cost moved to the PPO settings
     cfg = from_dict(TrainConfig, data)
     assert cfg.ppo.fall_cost == 0.25 and not hasattr(cfg.lagrange, "fall_cost") and fall_cost == 1.0
-    shipped = from_dict(TrainConfig, load_json(SHIPPED_CONFIG))
-    assert shipped.ppo.fall_cost == load_json(SHIPPED_CONFIG)["lagrange"]["fall_cost"]
+    raw = load_json(SHIPPED_CONFIG)  # the shipped policy's config, in today's layout
+    assert from_dict(TrainConfig, raw).ppo.fall_cost == raw["ppo"]["fall_cost"]
 
 
 def test_resume_rewrites_an_older_metrics_csv_in_todays_columns(tmp_path):

@@ -42,7 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     missing, read-only, a file where a folder belongs) print one line, `quietpaw CMD: error: ...`, and
     exit 2; anything else unexpected prints one line too, marked as such (QUIETPAW_DEBUG=1 re-raises it
     with its traceback)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # only a command that takes config overrides (`overrides` in its defaults) gets them
+        if not hasattr(args, "overrides"):
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        args.overrides = extra
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

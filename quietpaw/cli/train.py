@@ -1,21 +1,50 @@
-"""`quietpaw train`: train CNCP or a baseline (paper Sec. III-D, IV-A) into a run directory."""
+"""`quietpaw train`: train CNCP or a baseline (paper Sec. III-D, IV-A) into a run directory.
+
+The config is the preset's (or a saved one's, `--config`), then the top-level flags below, then the dotted
+overrides of every nested field (`quietpaw.cli.overrides`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 
+from quietpaw.learn.loggers import LOGGERS
 from quietpaw.learn.methods import METHODS
 
 # Options that define a run; with --resume, any of them given must match the saved config.
 DEFINING = ("method", "terrain", "seed", "epsilon", "cost_weight", "num_envs", "preset")
+# The top-level TrainConfig fields the flags set, by flag (--terrain sets env.terrain, --preset picks the start).
+FIELDS = {**{name: name for name in ("method", "seed", "epsilon", "cost_weight", "iterations", "num_envs",
+                                     "torch_threads", "physics_threads", "device")},
+          "checkpoint_every": "checkpoint_interval"}
+
+
+class _Help(argparse.Action):
+    """--help: the flags, then every config field with its type and default (of the --preset/--terrain given
+    before it)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from quietpaw.cli.overrides import print_help
+        from quietpaw.learn.config import make_train_config
+
+        parser.print_help()
+        print("\nConfig overrides: every nested field of the training config, applied last "
+              "(e.g. --ppo.learning-rate 3e-4 --lagrange.kp 0.5 --env.cost.delta-l-db 12).\n")
+        sys.stdout.flush()
+        print_help(make_train_config("cncp", namespace.terrain or "flat", preset=namespace.preset or "cpu"))
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "train", help="train a noise-conditioned policy or a baseline",
+        "train", help="train a noise-conditioned policy or a baseline", add_help=False,
         description="Train one policy. saferl needs --epsilon, morl needs --cost-weight. "
-                    "The run directory defaults to runs/<method>-<terrain>-s<seed>[-e<eps>|-w<weight>].")
-    p.add_argument("--method", required=True, choices=tuple(METHODS))
+                    "The run directory defaults to runs/<method>-<terrain>-s<seed>[-e<eps>|-w<weight>]. "
+                    "Any field of the training config can be set with a dotted flag (listed below the options).")
+    p.add_argument("-h", "--help", action=_Help, nargs=0,
+                   help="show this help, with every config field, its type and default, and exit")
+    p.add_argument("--method", choices=tuple(METHODS), help="required, unless --config gives it")
     p.add_argument("--terrain", choices=("flat", "rough"), help="ground (default: flat)")
     p.add_argument("--seed", type=int, help="random seed (default: 0)")
     p.add_argument("--epsilon", type=float, help="saferl: the constraint level (normalized cost, 0..1)")
@@ -38,7 +67,16 @@ def register(subparsers) -> None:
                         "checkpoint starts over)")
     p.add_argument("--force", action="store_true", help="delete an existing run in the run directory first")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.add_argument("--config", metavar="FILE.json",
+                   help="start from a saved training config (a run's config.json reproduces the run) instead of a "
+                        "preset; the flags and overrides apply on top")
+    p.add_argument("--logger", choices=LOGGERS, default="tensorboard",
+                   help="where the scalars, the config and the clips go (default: tensorboard; wandb needs "
+                        "pip install 'quietpaw[wandb]', and logs offline unless a W&B server is configured)")
+    p.add_argument("--video-every", type=int, metavar="N",
+                   help="every N iterations, a 2 s clip of the policy at epsilon 1 and 0 into RUN/videos/ and the "
+                        "logger, rendered in a background process (needs an offscreen OpenGL backend)")
+    p.set_defaults(func=run, overrides=[], own_flags=tuple(s for a in p._actions for s in a.option_strings))
 
 
 def default_run_dir(method: str, terrain: str, seed: int, epsilon: float | None, cost_weight: float | None) -> str:
@@ -51,21 +89,29 @@ def default_run_dir(method: str, terrain: str, seed: int, epsilon: float | None,
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
+    from quietpaw.config import ConfigError, check_output_dir
+    from quietpaw.learn.loggers import check_logger
 
-    from quietpaw.config import check_output_dir
-    from quietpaw.learn.config import make_train_config
+    if args.resume and args.force:
+        raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
+    if args.method is None and args.config is None:
+        raise ConfigError("the following arguments are required: --method (or --config FILE.json)")
+    if args.resume and (args.config or args.overrides):
+        given = "--config" if args.config else args.overrides[0].split("=", 1)[0]
+        raise ConfigError(f"--resume continues the saved config; {given} would change it (only --iterations, "
+                          f"--torch-threads, --physics-threads, --checkpoint-every and --device may change)")
+    check_logger(args.logger)
+    video = _video(args.video_every) if args.video_every is not None else None  # before mujoco is imported
+
     from quietpaw.learn.runner import Runner
     from quietpaw.learn.trainer import learner_device
     from quietpaw.sim.mujoco_batch import check_memory
 
-    if args.resume and args.force:
-        raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
-    terrain, seed, preset = args.terrain or "flat", args.seed or 0, args.preset or "cpu"
-    run_dir = args.run_dir or default_run_dir(args.method, terrain, seed, args.epsilon, args.cost_weight)
     if args.device is not None:
         learner_device(args.device)  # before any run file is touched; ConfigError (one line) without that GPU
     if args.resume:
+        run_dir = args.run_dir or default_run_dir(args.method, args.terrain or "flat", args.seed or 0, args.epsilon,
+                                                  args.cost_weight)
         runner = Runner.resume(run_dir, iterations=args.iterations, torch_threads=args.torch_threads,
                                physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every,
                                device=args.device)
@@ -84,17 +130,70 @@ def run(args: argparse.Namespace) -> int:
             print(f"{run_dir}: no checkpoint yet (stopped before its first one); starting the run over from its "
                   f"config.json", file=sys.stderr)
     else:
-        cfg = make_train_config(args.method, terrain, seed, preset, epsilon=args.epsilon,
-                                cost_weight=args.cost_weight, iterations=args.iterations, num_envs=args.num_envs,
-                                torch_threads=args.torch_threads, physics_threads=args.physics_threads,
-                                checkpoint_interval=args.checkpoint_every, device=args.device)
+        cfg = train_config(args)
+        run_dir = args.run_dir or default_run_dir(cfg.method, cfg.terrain, cfg.seed, cfg.epsilon, cfg.cost_weight)
         check_output_dir(run_dir, "run directory")
         check_memory(cfg.num_envs)  # before Runner.create, which --force lets delete the old run
         runner = Runner.create(cfg, run_dir, force=args.force)
-    metrics = runner.learn(progress=not args.no_progress)
+    print(f"{run_dir}: {compact(runner.cfg)} (in full: {run_dir}/config.json)")
+    metrics = runner.learn(progress=not args.no_progress, logger=args.logger, video=video)
     if metrics:
         print(f"{run_dir}: iteration {metrics['iteration']}, tracking error {metrics['tracking_error']:.3f} m/s, "
               f"cost per step {metrics['cost_per_step']:.3f}, {metrics['fps']:.0f} samples/s")
     else:
         print(f"{run_dir}: already at {runner.cfg.iterations} iterations; nothing to do")
     return 0
+
+
+def train_config(args: argparse.Namespace):
+    """The new run's TrainConfig: the preset's (or the --config file's), the flags given, then the overrides."""
+    import dataclasses
+
+    from quietpaw.cli.overrides import apply_overrides
+    from quietpaw.config import ConfigError, load_json
+    from quietpaw.learn.config import TrainConfig, make_train_config
+
+    given = {field: getattr(args, flag) for flag, field in FIELDS.items() if getattr(args, flag) is not None}
+    if args.config:
+        if args.preset:
+            raise ConfigError("--config and --preset exclude each other: a saved config already holds its "
+                              "preset's values")
+        try:
+            saved = load_json(args.config, TrainConfig)
+        except OSError as exc:
+            raise ConfigError(f"--config {args.config}: {exc.strerror or exc}") from None
+        except ValueError as exc:  # not JSON, or not a training config
+            raise ConfigError(f"--config {args.config}: {exc}") from None
+        env = dataclasses.replace(saved.env, terrain=args.terrain) if args.terrain else saved.env
+        cfg = dataclasses.replace(saved, env=env, **given)
+    else:
+        cfg = make_train_config(given.pop("method"), args.terrain or "flat", given.pop("seed", 0),
+                                args.preset or "cpu", **given)
+    return apply_overrides(cfg, args.overrides, args.own_flags)
+
+
+def compact(cfg) -> str:
+    """The config on one line: its top-level fields, then the nested ones that differ from TrainConfig's
+    defaults, as name=value."""
+    from quietpaw.config import flatten, to_dict
+    from quietpaw.learn.config import TrainConfig
+
+    values, defaults = flatten(to_dict(cfg)), flatten(to_dict(TrainConfig()))
+    shown = [k for k in values if "." not in k] + [k for k in values if "." in k and values[k] != defaults.get(k)]
+    return " ".join(f"{k}={json.dumps(values[k]) if isinstance(values[k], (list, str)) else values[k]}"
+                    for k in shown)
+
+
+def _video(every: int):
+    """The clips' settings, or None (said in one line) without an offscreen OpenGL backend."""
+    from quietpaw.demo.gl import prefer_headless, unavailable_reason
+
+    prefer_headless()  # before mujoco is imported: MuJoCo reads MUJOCO_GL once
+    from quietpaw.learn.videos import VideoConfig
+
+    video = VideoConfig(every=every)
+    reason = unavailable_reason()
+    if reason:
+        print(f"no videos: {reason}", file=sys.stderr)
+        return None
+    return video

@@ -18,7 +18,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from quietpaw.config import ConfigError
-from quietpaw.demo.clip import Clip
+from quietpaw.demo.clip import Clip, Recording
 from quietpaw.sim import go2
 
 
@@ -32,6 +32,9 @@ class RenderConfig:
     azimuth_deg: camera azimuth relative to the robot's heading at the clip start (degrees;
         90 looks at its left side, so it walks from left to right).
     shadows: draw shadows (Mesa's software renderer is ~4x slower with them).
+    reflection: draw the floor's reflection (about half of a frame's time with Mesa's software renderer).
+    multisample: samples per pixel of the offscreen buffer (anti-aliasing; 0 renders a frame in less than
+        half the time with Mesa's software renderer).
     meter_db: the noise meter's empty and full levels (simulated microphone, dB(A)).
     """
 
@@ -41,6 +44,8 @@ class RenderConfig:
     elevation_deg: float = -15.0
     azimuth_deg: float = 90.0
     shadows: bool = False
+    reflection: bool = True
+    multisample: int = 4
     meter_db: tuple[float, float] = (60.0, 95.0)
 
     def __post_init__(self) -> None:
@@ -50,6 +55,8 @@ class RenderConfig:
                 raise ConfigError(f"render {name} = {value!r}: expected an even number of pixels >= 64")
         if not (math.isfinite(self.distance_m) and self.distance_m > 0):
             raise ConfigError(f"render distance_m = {self.distance_m!r}: expected a positive distance in m")
+        if isinstance(self.multisample, bool) or not isinstance(self.multisample, int) or self.multisample < 0:
+            raise ConfigError(f"render multisample = {self.multisample!r}: expected a number of samples >= 0")
         lo, hi = self.meter_db
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ConfigError(f"render meter_db = {self.meter_db!r}: expected (empty, full) dB with empty < full")
@@ -69,6 +76,7 @@ class ClipRenderer:
         # The offscreen framebuffer must hold the frame; the model passed in is changed accordingly.
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, cfg.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, cfg.height)
+        model.vis.quality.offsamples = cfg.multisample
         self.model = model
         self.data = mujoco.MjData(model)
         self.camera = mujoco.MjvCamera()
@@ -94,6 +102,7 @@ class ClipRenderer:
         self.camera.azimuth = azimuth_deg
         self._renderer.update_scene(self.data, self.camera)
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.cfg.shadows
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.cfg.reflection
         return self._renderer.render()
 
     def clip_frames(self, clip: Clip, on_frame: Callable[[int], None] | None = None) -> Iterator[np.ndarray]:
@@ -103,6 +112,14 @@ class ClipRenderer:
             yield draw_overlay(self.render(clip.qpos[f], azimuth), clip, f, self.cfg.meter_db)
             if on_frame:
                 on_frame(1)
+
+
+def recording_frames(recording: Recording, cfg: RenderConfig = RenderConfig(),
+                     on_frame: Callable[[int], None] | None = None) -> Iterator[np.ndarray]:
+    """The frames of every clip of `recording`, one after the other, overlay drawn; `on_frame(1)` after each."""
+    with ClipRenderer(recording.model, cfg) as renderer:
+        for clip in recording.clips:
+            yield from renderer.clip_frames(clip, on_frame)
 
 
 _GREEN, _YELLOW, _RED = np.array((60, 200, 80)), np.array((240, 200, 40)), np.array((230, 50, 40))

@@ -24,7 +24,6 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from itertools import chain
 from pathlib import Path
 
 from tqdm import tqdm
@@ -34,7 +33,7 @@ from quietpaw.demo.clip import ClipConfig, record_clips
 from quietpaw.demo.figures import epsilon_figure, pareto_figure
 from quietpaw.demo.gl import unavailable_reason
 from quietpaw.demo.policies import load_conditioned
-from quietpaw.demo.render import ClipRenderer, RenderConfig
+from quietpaw.demo.render import RenderConfig, recording_frames
 from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
@@ -174,6 +173,5 @@ def _video(policy: LoadedPolicy, env: EnvConfig, cfg: DemoConfig, out: Path, on_
     if reason:
         return None, reason
     recording = record_clips(policy, env, VIDEO_EPSILONS, cfg.clip_vx, cfg.clip, cfg.physics_threads, on_step)
-    with ClipRenderer(recording.model, cfg.render) as renderer:
-        frames = chain.from_iterable(renderer.clip_frames(c, on_step) for c in recording.clips)
-        return write_video(frames, out / VIDEO_STEM, recording.clips[0].fps), None
+    frames = recording_frames(recording, cfg.render, on_step)
+    return write_video(frames, out / VIDEO_STEM, recording.clips[0].fps), None

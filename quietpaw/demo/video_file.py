@@ -6,9 +6,11 @@ final name only when complete, so a reader never sees a half-written video.
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Iterable
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from PIL import Image
@@ -63,9 +65,17 @@ def _write_mp4(frames: Iterable[np.ndarray], path: Path, fps: float) -> int:
     return count
 
 
-def _write_gif(frames: Iterable[np.ndarray], path: Path, fps: float) -> int:
+def gif_bytes(frames: Iterable[np.ndarray], fps: float) -> bytes:
+    """The frames as an animated GIF at half size, in memory."""
+    buffer = io.BytesIO()
+    _write_gif(frames, buffer, fps)
+    return buffer.getvalue()
+
+
+def _write_gif(frames: Iterable[np.ndarray], target: Path | BinaryIO, fps: float) -> int:
     # A GIF holds every frame in memory; half-size frames keep a 10 s clip near 30 MB of RAM.
     images = [Image.fromarray(f).reduce(2) for f in frames]
     if images:
-        images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+        images[0].save(target, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps),
+                       loop=0)
     return len(images)

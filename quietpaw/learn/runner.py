@@ -4,7 +4,9 @@ Run directory layout:
     config.json     the TrainConfig (written at start, rewritten when a resume extends the run)
     metrics.csv     one row per iteration (columns `COLUMNS`: `trainer.METRICS` after the iteration's count,
                     samples and wall time), appended as the run goes
-    tensorboard/    the same metrics plus the env's episode terms, for TensorBoard
+    tensorboard/    the same metrics plus the env's episode terms, for TensorBoard (`--logger tensorboard`, the
+                    default; wandb/ with `--logger wandb`, neither with `--logger none`: `learn.loggers`)
+    videos/         iter_000500.mp4 ...: clips of the policy at epsilon 1 and 0 (`--video-every`, `learn.videos`)
     last.pt         latest checkpoint (every checkpoint_interval iterations and at the end)
     best.pt         checkpoint with the lowest score so far on a fixed evaluation (`quietpaw.evaluate.probe`)
     .lock           the advisory lock of the one process writing the run (`RunLock`), and its name
@@ -23,6 +25,7 @@ is not checkpointed: a resumed run starts fresh episodes, seeded by (seed, itera
 
 from __future__ import annotations
 
+import copy
 import csv
 import fcntl
 import io
@@ -30,6 +33,7 @@ import math
 import os
 import shutil
 import socket
+import sys
 import time
 from pathlib import Path
 
@@ -38,10 +42,13 @@ import numpy as np
 from quietpaw.config import TEMP_SUFFIX, ConfigError, atomic_write_bytes, from_dict, load_json, save_json, to_dict
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from quietpaw.learn.config import TrainConfig
+from quietpaw.learn.loggers import TENSORBOARD_DIR, WANDB_DIR, Logger, make_logger
 from quietpaw.learn.trainer import METRICS, Trainer
+from quietpaw.learn.videos import VIDEO_DIR, ClipDone, ClipWorker, VideoConfig
 
 COLUMNS = ("iteration", "env_steps", "wall_s", *METRICS)
-RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", "tensorboard")
+RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", TENSORBOARD_DIR, WANDB_DIR, VIDEO_DIR)
+CLIP_TAG = "video/policy"  # the logger's name of the clips
 LOCK_FILE = ".lock"
 
 
@@ -218,15 +225,23 @@ class Runner:
             self.env = None
         self.lock.release()
 
-    def learn(self, progress: bool = True) -> dict[str, float]:
-        """Train until cfg.iterations; returns the last iteration's metrics ({} if none ran)."""
-        from torch.utils.tensorboard import SummaryWriter
+    def learn(self, progress: bool = True, logger: str = "tensorboard",
+              video: VideoConfig | None = None) -> dict[str, float]:
+        """Train until cfg.iterations; returns the last iteration's metrics ({} if none ran). `logger`: where
+        the scalars go (`learn.loggers.LOGGERS`); `video`: clips every `video.every` iterations (needs OpenGL)."""
         from tqdm import tqdm
 
         cfg, start = self.cfg, self.start_iteration
         trainer = self.setup()
-        writer = SummaryWriter(str(self.run_dir / "tensorboard"), purge_step=start + 1 if self.checkpoint else None)
+        clips = None
         try:
+            sink = make_logger(logger, self.run_dir, purge_step=start + 1 if self.checkpoint else None)
+        except BaseException:
+            self.close()
+            raise
+        try:
+            sink.config(to_dict(cfg), start)
+            clips = ClipWorker(video, self.run_dir / VIDEO_DIR) if video else None
             t_start = time.perf_counter()
             metrics: dict = {}
             bar = tqdm(range(start, cfg.iterations), initial=start, total=cfg.iterations, disable=not progress,
@@ -238,39 +253,62 @@ class Runner:
                 metrics.update(iteration=done, env_steps=done * cfg.num_envs * cfg.ppo.num_steps,
                                wall_s=self.wall_before + time.perf_counter() - t_start)
                 self.log.append(metrics)
-                for name in COLUMNS[1:]:
-                    writer.add_scalar(f"train/{name}", metrics[name], done)
-                for name, value in episode.items():
-                    writer.add_scalar(f"episode/{name}", value, done)
+                sink.scalars({**{f"train/{name}": metrics[name] for name in COLUMNS[1:]},
+                              **{f"episode/{name}": value for name, value in episode.items()}}, done)
+                if clips is not None:
+                    if done % video.every == 0:
+                        clips.submit(done, self._policy(done, cpu_copy=True))
+                    self._log_clips(clips.finished(), sink)
                 bar.set_postfix(reward=f"{metrics['reward_per_step']:.3g}", cost=f"{metrics['cost_per_step']:.3f}",
                                 track=f"{metrics['tracking_error']:.3f}")
                 if done % cfg.checkpoint_interval == 0 or done == cfg.iterations:
-                    self._checkpoint(done, metrics["wall_s"], writer)
+                    self._checkpoint(done, metrics["wall_s"], sink)
             bar.close()
+            if clips is not None:
+                self._log_clips(clips.close(), sink)
+                clips = None
             return metrics
         finally:
-            writer.close()
+            if clips is not None:
+                clips.close(wait=False)
+            sink.close()
             self.close()
 
-    def _probe(self, iteration: int) -> dict[str, float]:
-        """The current policy on the fixed evaluation grid (`quietpaw.evaluate.probe`)."""
-        from quietpaw.evaluate.probe import probe
+    def _log_clips(self, done: list[ClipDone], sink: Logger) -> None:
+        """Finished clips to the logger; a failed one is said in one line."""
+        from tqdm import tqdm
+
+        for clip in done:
+            if clip.error:
+                tqdm.write(f"{self.run_dir}: no clip at iteration {clip.iteration}: {clip.error}", file=sys.stderr)
+            else:
+                sink.clip(CLIP_TAG, clip.path, clip.gif, clip.iteration)
+
+    def _policy(self, iteration: int, cpu_copy: bool = False):
+        """The current policy as a `LoadedPolicy` (the trainer's own modules, or a CPU copy of them)."""
         from quietpaw.learn.policy import LoadedPolicy, PolicyModule
 
         trainer, env = self.trainer, self.env
         model = trainer.model
         module = PolicyModule(model.obs_normalizer, model.actor, model.conditioning)
-        policy = LoadedPolicy(module, trainer.method, self.cfg, iteration, list(env.obs_layout), env.dt,
-                              self.run_dir / "last.pt")
-        return probe(policy, self.cfg.probe, physics_threads=self.cfg.physics_threads)
+        if cpu_copy:
+            module = copy.deepcopy(module).cpu().eval()
+        return LoadedPolicy(module, trainer.method, self.cfg, iteration, list(env.obs_layout), env.dt,
+                            self.run_dir / "last.pt")
 
-    def _checkpoint(self, iteration: int, wall_s: float, writer=None) -> None:
+    def _probe(self, iteration: int) -> dict[str, float]:
+        """The current policy on the fixed evaluation grid (`quietpaw.evaluate.probe`)."""
+        from quietpaw.evaluate.probe import probe
+
+        return probe(self._policy(iteration), self.cfg.probe, physics_threads=self.cfg.physics_threads)
+
+    def _checkpoint(self, iteration: int, wall_s: float, sink: Logger | None = None) -> None:
         """Probe the policy; save last.pt, and best.pt when the probe score improved."""
         env, probed = self.env, self._probe(iteration)
         current = probed["probe_score"]
-        if writer is not None:
-            for name, value in probed.items():
-                writer.add_scalar(f"probe/{name.removeprefix('probe_')}", value, iteration)
+        if sink is not None:
+            sink.scalars({f"probe/{name.removeprefix('probe_')}": value for name, value in probed.items()},
+                           iteration)
         payload = {"iteration": iteration, "config": to_dict(self.cfg), "method": self.cfg.method,
                    "num_obs": env.num_obs, "num_critic_obs": env.num_critic_obs, "num_actions": env.num_actions,
                    "obs_layout": list(env.obs_layout), "dt": env.dt, "trainer": self.trainer.state_dict(),
