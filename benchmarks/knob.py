@@ -20,8 +20,6 @@ and prints each criterion with its value and PASS or FAIL; the numbers go to OUT
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import sys
 from collections import defaultdict
@@ -30,6 +28,7 @@ from pathlib import Path
 from quietpaw.config import save_json
 from quietpaw.deploy.contract import load_exported
 from quietpaw.deploy.sim2sim import transfer_table
+from quietpaw.evaluate.report import read_eval_csv
 from quietpaw.evaluate.rollout_grid import GridConfig, evaluate_runs
 
 EPSILONS = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -76,25 +75,25 @@ def full_model_knob(export: str, results: list) -> list[dict]:
 
 
 def grid_monotone(eval_csv: str, results: list) -> None:
-    cells: dict[tuple[str, float], list[dict]] = defaultdict(list)
-    with open(eval_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            cells[(row["run"], float(row["vx"]))].append(row)
-    worst_cost = worst_db = worst_sem = 0.0
-    falls = 0.0
+    cells = defaultdict(list)
+    for row in read_eval_csv(Path(eval_csv)):
+        cells[(row.run, row.vx)].append(row)
+    worst_cost = worst_db = 0.0
     for rows in cells.values():
-        rows.sort(key=lambda r: float(r["epsilon"]))
+        rows.sort(key=lambda r: r.epsilon)
         for i, a in enumerate(rows):  # a: the lower epsilon; its noise must not exceed any higher epsilon's
             for b in rows[i + 1:]:
-                worst_cost = max(worst_cost, float(a["cost"]) - float(b["cost"]))
-                if a["db_a"] and b["db_a"]:
-                    worst_db = max(worst_db, float(a["db_a"]) - float(b["db_a"]))
-            falls = max(falls, float(a["fall_rate"]))
-            worst_sem = max(worst_sem, float(a["cost_std"]) / math.sqrt(float(a["episodes"])))
+                worst_cost = max(worst_cost, a.cost - b.cost)
+                if math.isfinite(a.db_a) and math.isfinite(b.db_a):
+                    worst_db = max(worst_db, a.db_a - b.db_a)
+    every = [r for rows in cells.values() for r in rows]
+    sems = [r.cost_std / math.sqrt(r.episodes) for r in every]  # NaN (a column missing) fails the check
+    falls = [r.fall_rate for r in every]
     check(results, f"grid: largest rise of c_hat as epsilon falls (<= {COST_TOL})", worst_cost, worst_cost <= COST_TOL)
     check(results, f"grid: largest rise of dB(A) as epsilon falls (<= {DB_TOL})", worst_db, worst_db <= DB_TOL)
-    check(results, f"grid: largest std of the mean of c_hat (< {COST_TOL})", worst_sem, worst_sem < COST_TOL)
-    check(results, "grid: worst fall rate", falls, falls == 0.0)
+    check(results, f"grid: largest std of the mean of c_hat (< {COST_TOL})", max(sems),
+          all(sem < COST_TOL for sem in sems))
+    check(results, "grid: worst fall rate", max(falls), all(f == 0.0 for f in falls))
 
 
 def main(argv: list[str] | None = None) -> int:

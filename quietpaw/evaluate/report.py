@@ -65,9 +65,12 @@ class EvalRow:
     db_a: float = math.nan  # simulated microphone, dB(A)
     touchdown_speed: float = math.nan  # mean normal touchdown speed, m/s
     cadence: float = math.nan  # touchdowns per second
+    cost_std: float = math.nan  # std of the normalized cost over the cell's episodes
+    episodes: float = math.nan  # episodes in the cell
+    fall_rate: float = math.nan  # fraction of the cell's episodes that fell
 
 
-OPTIONAL_COLUMNS = ("cost_db", "db_a", "touchdown_speed", "cadence")
+OPTIONAL_COLUMNS = ("cost_db", "db_a", "touchdown_speed", "cadence", "cost_std", "episodes", "fall_rate")
 REQUIRED_COLUMNS = tuple(f.name for f in fields(EvalRow) if f.name not in OPTIONAL_COLUMNS)
 _TEXT_COLUMNS = ("run", "method", "terrain")
 
