@@ -25,6 +25,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from quietpaw.cli import one_line
 from quietpaw.config import save_json
 from quietpaw.deploy.contract import load_exported
 from quietpaw.deploy.sim2sim import transfer_table
@@ -121,4 +122,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except (ValueError, OSError) as exc:  # bad input: one line, as the quietpaw commands print it
+        print(f"knob.py: error: {one_line(exc)}", file=sys.stderr)
+        sys.exit(2)

@@ -130,6 +130,15 @@ def test_governor_on_a_silent_robot_opens_epsilon_and_logs_the_level(standing_po
         assert message in err and len(err.strip().splitlines()) == 1
 
 
+def test_calibrate_surface_names_a_bad_measure_time_before_any_run(tmp_path, capsys):
+    """--measure sets each point's run length; a bad value is named as itself, not as a run-length clash."""
+    out = tmp_path / "floor.json"
+    assert main(["calibrate-surface", str(tmp_path / "no-policy"), "--out", str(out), "--measure", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err == "quietpaw calibrate-surface: error: measure_s = -1.0: expected at least 1 s per grid point\n"
+    assert not out.exists()
+
+
 @pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
                     reason=f"no trained exported policy at {TRAINED} (set QUIETPAW_TRAINED_POLICY)")
 def test_calibrate_surface_then_govern_a_trained_policy(tmp_path, capsys):

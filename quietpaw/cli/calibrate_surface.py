@@ -32,15 +32,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from quietpaw.config import check_output_file, to_dict
     from quietpaw.deploy.contract import load_exported
     from quietpaw.deploy.sim2sim import Sim2SimConfig
     from quietpaw.deploy.surface_sweep import SweepConfig, calibrate_surface
 
     check_output_file(args.out, "--out")
-    base = Sim2SimConfig(scene=args.scene, physics_dt=args.physics_dt, duration_s=args.settle + args.db_window +
-                         args.measure, settle_s=args.settle, surface=args.surface, db_window_s=args.db_window)
-    cfg = SweepConfig(tuple(args.epsilons), tuple(args.speeds), args.measure, base)
+    cfg = SweepConfig(tuple(args.epsilons), tuple(args.speeds), args.measure)  # the grid and --measure first
+    cfg = replace(cfg, base=Sim2SimConfig(scene=args.scene, physics_dt=args.physics_dt, settle_s=args.settle,
+                                          duration_s=args.settle + args.db_window + args.measure,
+                                          surface=args.surface, db_window_s=args.db_window))
     policy = load_exported(args.dir)
     for eps in cfg.epsilons:
         policy.contract.check_epsilon(eps)
