@@ -100,6 +100,18 @@ def test_a_saved_config_reproduces_the_run(first, tmp_path):
     assert not list(again.rglob("events.out.tfevents*"))
 
 
+def test_resume_needs_only_the_run_directory(first, tmp_path):
+    """--resume --run-dir continues the saved config; the method and the overrides come from config.json."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(first, copy)
+    assert main(["train", "--resume", "--run-dir", str(copy), "--iterations", "3", "--no-progress",
+                 "--logger", "none"]) == 0
+    assert [int(r["iteration"]) for r in rows(copy)] == [1, 2, 3] and rows(copy)[:2] == rows(first)
+    assert load_json(copy / "config.json")["lagrange"] == load_json(first / "config.json")["lagrange"]
+
+
 def test_a_config_saved_before_fall_cost_moved_starts_a_run_with_flags_and_overrides_on_top(tmp_path):
     old = to_dict(make_train_config("cncp", num_envs=64))
     old["lagrange"]["fall_cost"] = old["ppo"].pop("fall_cost") / 4  # as runs saved it before it moved to ppo

@@ -94,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
-    if args.method is None and args.config is None:
-        raise ConfigError("the following arguments are required: --method (or --config FILE.json)")
+    if args.method is None and args.config is None and not (args.resume and args.run_dir):
+        raise ConfigError("the following arguments are required: --method (or --config FILE.json, or --resume "
+                          "with --run-dir)")
     if args.resume and (args.config or args.overrides):
         given = "--config" if args.config else args.overrides[0].split("=", 1)[0]
         raise ConfigError(f"--resume continues the saved config; {given} would change it (only --iterations, "
