@@ -275,3 +275,14 @@ def test_measurement_form_replaces_only_a_different_cost_form():
     other = cost_mod.measured_with(cost_mod.CostConfig(form="monotone"))
     assert other == cost_mod.CostConfig()  # a monotone-trained policy is measured with the default acoustic cost
     assert cost_mod.measured_with(own, "literal").form == "literal"
+
+
+def test_the_level_slope_is_the_derivative_of_the_level_down_to_the_zero_of_c_hat():
+    cfg = cost_mod.CostConfig()
+    j = np.array([0.02, 0.1, 0.5, 2.0])
+    h = 1e-6 * j
+    numeric = (cfg.level(j + h) - cfg.level(j - h)) / (2 * h)
+    np.testing.assert_allclose(cfg.level_slope(j), numeric, rtol=1e-6)
+    floor = cfg.threshold(0.0)  # c_hat is 0 below it, whatever epsilon: the slope stops growing there
+    assert cfg.level_slope(0.0) == cfg.level_slope(floor / 10) == cfg.level_slope(floor)
+    np.testing.assert_array_equal(cost_mod.CostConfig(form="monotone").level_slope(j), np.ones(4))

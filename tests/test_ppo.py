@@ -7,7 +7,7 @@ import torch
 
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.conditioning import CONDITIONINGS
-from quietpaw.learn.config import NetworkConfig, PPOConfig, make_train_config
+from quietpaw.learn.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
 from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
 from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_variance
 from quietpaw.learn.trainer import Trainer
@@ -39,6 +39,45 @@ def test_the_multiplier_weighs_standardized_advantages_whatever_the_cost_scale()
     weight_r = torch.corrcoef(torch.stack([small.flatten(), a_r.flatten()]))[0, 1]
     weight_c = -torch.corrcoef(torch.stack([small.flatten(), a_c.flatten()]))[0, 1]
     assert abs(weight_r - weight_c) < 0.1 and weight_r > 0.6  # equal shares; raw A_c would dominate
+
+
+def test_the_level_gradient_gives_a_quiet_env_the_cost_push_of_a_loud_one():
+    """Raw cost advantages scale with the gait's energy; times d level / dJ (1/J for the acoustic cost)
+    every env's standardized A_c has the same spread, so a quiet slow env's constraint is not drowned
+    out by a loud fast one's in the batch standardization."""
+    from quietpaw.task.config import CostConfig
+
+    gen = torch.Generator().manual_seed(2)
+    energy = torch.tensor([0.01, 0.1, 1.0])  # J_i: 0.5, 1 and 2 m/s gaits, 10 dB apart
+    a_c = energy * torch.randn(4096, 3, generator=gen)
+    slope = torch.from_numpy(CostConfig().level_slope(energy.double().numpy())).float()
+    raw, scaled = standardize(a_c).std(0), standardize(a_c * slope).std(0)
+    assert raw[0] < 0.02 * raw[2]  # without it the quiet env has ~1 % of the loud one's push
+    torch.testing.assert_close(scaled / scaled.mean(), torch.ones(3), atol=0.05, rtol=0)
+
+
+def test_the_trainer_scales_cost_advantages_by_its_own_smoothed_cost():
+    cfg = make_train_config("cncp", num_envs=4, network=NET, torch_threads=1, physics_threads=1)
+    env = Go2Env(cfg.env, cfg.num_envs, seed=3, num_threads=1)
+    try:
+        trainer = Trainer(cfg, env)
+        trainer.iterate(0)
+        j = trainer.lagrange.cost
+        torch.testing.assert_close(trainer.cost_scale(),
+                                   torch.from_numpy(cfg.env.cost.level_slope(j.double().numpy())).float())
+        trainer.cfg = make_train_config("cncp", num_envs=4, network=NET, lagrange=LagrangeConfig(level_gradient=False))
+        assert torch.equal(trainer.cost_scale(), torch.ones(4))
+    finally:
+        env.close()
+
+
+def test_a_config_saved_before_the_level_gradient_loads_as_it_was_trained():
+    from quietpaw.config import from_dict, to_dict
+    from quietpaw.learn.config import TrainConfig
+
+    saved = to_dict(make_train_config("cncp"))
+    assert saved["lagrange"].pop("level_gradient") is True  # new runs have it
+    assert from_dict(TrainConfig, saved).lagrange.level_gradient is False
 
 
 def bandit_update(lagrange: list[float]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -13,8 +13,8 @@ import os
 import sys
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
-COMMANDS = ("train", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio", "calibrate",
-            "calibrate_surface", "bench")
+COMMANDS = ("train", "sweep", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio",
+            "calibrate", "calibrate_surface", "bench")
 
 
 class Parser(argparse.ArgumentParser):

@@ -106,6 +106,10 @@ class LagrangeConfig:
     cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
     lambda_init: float = 0.0  # initial multiplier (starts the integral term)
     lambda_max: float = 1.5  # multiplier cap (standardized advantages: the reward keeps 40 %); caps the integral
+    # Cost advantages in the constraint's own units: env i's A_c times d level / dJ at its smoothed J_i
+    # (the chain rule through c_hat's dB level; 1/J_i for the acoustic cost), so a quiet slow gait's
+    # constraint pushes as hard as a loud fast one's (`quietpaw.learn.ppo_lagrangian`, "Scales").
+    level_gradient: bool = True
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "lambda_init"):
@@ -116,6 +120,11 @@ class LagrangeConfig:
         _positive("lagrange.lambda_max", self.lambda_max)
         _require(self.lambda_init <= self.lambda_max, "lagrange.lambda_init", self.lambda_init,
                  f"at most lambda_max = {self.lambda_max}")
+
+    @staticmethod
+    def upgrade(data: dict) -> dict:
+        """Runs saved before `level_gradient` existed were trained on raw cost advantages."""
+        return {"level_gradient": False, **data}
 
 
 @dataclass

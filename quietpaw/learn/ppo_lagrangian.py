@@ -15,7 +15,15 @@ scale: lambda 1 means equal weight, lambda_max 1.5 leaves the reward 40 %. Norma
 the combined advantage (as before the acoustic cost) let the cost's raw scale set the
 trade-off: on the acoustic cost the per-step cost is ~6x the per-step reward and its
 advantages larger still, so a multiplier of 1.1 already made standing still the best
-answer at epsilon 0 (docs/training.md, "Advantage scales"). Unconstrained methods (ppo,
+answer at epsilon 0 (docs/training.md, "Advantage scales"). Each env's A_c is first
+multiplied by d level / dJ at its smoothed cost J_i (`LagrangeConfig.level_gradient`): the
+constraint is on the level c_hat = 1 + (10/dL) log10(E_bar / E_ref), whose gradient is
+(10 / (dL ln 10)) grad(E_bar) / E_bar, so the gradient of eq. (8)'s constraint term is A_c / J_i
+up to a constant. Raw A_c scale with the gait's energy (E ~ v^2.9): in a batch of the
+policy trained without it, the 2 m/s envs' standardized A_c spread 6.4x as wide as the 0.5 and
+1 m/s envs' (1.84 against 0.28 and 0.29; 0.77 against 1.42 and 0.83 with it,
+`benchmarks/cost_gradient.py`), and that policy's knob grew with speed (3.9 dB(A) at 1 m/s,
+6.9 at 2 m/s) and inverted at 0.5 m/s (docs/training.md, "Cost gradient per speed"). Unconstrained methods (ppo,
 morl) pass lambda = 0, so A = the standardized A_r, as before; their cost critic is still
 trained, for logging.
 Gradient norms are clipped per network (actor, reward critic, cost critic): cost returns
@@ -69,13 +77,15 @@ class PPOLagrangian:
         self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
         self.networks: tuple[nn.Module, ...] = (model.actor, model.reward_critic, model.cost_critic)
 
-    def update(self, storage: RolloutStorage, lagrange: torch.Tensor,
-               generator: torch.Generator | None = None) -> dict[str, float]:
-        """One PPO-Lagrangian update on `storage` (returns computed); lagrange: lambda_i [N].
+    def update(self, storage: RolloutStorage, lagrange: torch.Tensor, generator: torch.Generator | None = None,
+               cost_scale: torch.Tensor | None = None) -> dict[str, float]:
+        """One PPO-Lagrangian update on `storage` (returns computed); lagrange: lambda_i [N]; cost_scale:
+        each env's factor on its cost advantages before they are standardized [N] (default ones).
         Returns `UPDATE_METRICS`: the means over minibatches of the loss terms, and diagnostics."""
         cfg, model = self.cfg, self.model
-        advantages = lagrangian_advantage(standardize(storage.reward_advantages),
-                                          standardize(storage.cost_advantages), lagrange)
+        cost_advantages = storage.cost_advantages if cost_scale is None else storage.cost_advantages * cost_scale
+        advantages = lagrangian_advantage(standardize(storage.reward_advantages), standardize(cost_advantages),
+                                          lagrange)
 
         totals = dict.fromkeys(LOSS_METRICS, 0.0)
         count = 0

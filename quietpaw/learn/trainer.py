@@ -133,6 +133,14 @@ class Trainer:
             return torch.zeros(self.cfg.num_envs)
         return self.lagrange.lagrange.expand(self.cfg.num_envs)
 
+    def cost_scale(self) -> torch.Tensor:
+        """Each env's factor on its cost advantages [N]: d level / dJ at its smoothed cost J_i with
+        `lagrange.level_gradient` (a shared multiplier's J for all), else ones."""
+        if self.lagrange is None or not self.cfg.lagrange.level_gradient:
+            return torch.ones(self.cfg.num_envs)
+        slope = self.cfg.env.cost.level_slope(self.lagrange.cost.double().numpy())
+        return torch.from_numpy(slope).float().expand(self.cfg.num_envs)
+
     def update_lagrange(self, env_cost: torch.Tensor) -> torch.Tensor:
         """One PID step on each env's mean per-step cost [N] (their mean, if shared); lambda_i [N]."""
         if self.lagrange is not None:
@@ -200,7 +208,8 @@ class Trainer:
         t1 = time.perf_counter()
         env_cost = rollout["env_cost"]
         lagrange = self.update_lagrange(env_cost)
-        losses = self.ppo.update(self.storage, lagrange.to(self.device), self.generator)
+        losses = self.ppo.update(self.storage, lagrange.to(self.device), self.generator,
+                                 self.cost_scale().to(self.device))
         t2 = time.perf_counter()
 
         samples = cfg.num_envs * cfg.ppo.num_steps

@@ -119,6 +119,16 @@ class CostConfig:
         with np.errstate(divide="ignore"):
             return 10.0 * np.log10(np.maximum(mean_cost, 0.0))
 
+    def level_slope(self, mean_cost):
+        """d level / d mean_cost at each mean per-step cost (float or array): the chain-rule factor that
+        turns the gradient of E_bar into the gradient of the normalized level, 10 / (dL ln 10 E_bar) for
+        acoustic, taken at d(0) / E_ref where E_bar is below it (c_hat is 0 there for every epsilon);
+        1 for the other forms, whose level is the mean itself."""
+        mean_cost = np.asarray(mean_cost, dtype=np.float64)
+        if not self.db_linear:
+            return np.ones(mean_cost.shape)
+        return 10.0 / (self.delta_l_db * math.log(10.0) * np.maximum(mean_cost, self.threshold(0.0)))
+
     def threshold(self, epsilon):
         """d(eps) / E_ref: the mean per-step cost that c_hat <= eps allows (eps itself for the other forms)."""
         epsilon = np.asarray(epsilon, dtype=np.float64)

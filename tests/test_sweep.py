@@ -1,0 +1,208 @@
+"""`quietpaw sweep` on a real local Ray instance: a tiny grid trains, reports, reruns without training, resumes runs
+killed mid-way (a `quietpaw train` process, and a Ray worker that Ray retries), and `sweep status` tells each state."""
+
+import csv
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import ray
+
+from quietpaw.cli import main
+from quietpaw.learn.checkpoint import load_checkpoint
+from quietpaw.learn.runner import RunLock
+from quietpaw.sweep.plan import make_plan, save_plan
+
+ITERATIONS = 6
+SIZES = ["--num-envs", "8", "--checkpoint-every", "1", "--torch-threads", "1", "--physics-threads", "1",
+         "--logger", "none"]
+# small networks and a one-cell probe, as dotted overrides (as in test_train_cli)
+TINY = ["--network.actor-hidden", "32", "16", "--network.critic-hidden", "32", "16", "--network.sf-dim", "8",
+        "--network.epsilon-hidden", "16", "--probe.epsilons", "0.5", "--probe.speeds", "1.0", "--probe.duration-s",
+        "0.4", "--probe.settle-s", "0.2"]
+EVAL = ["--epsilons", "0", "1", "--speeds", "1.0", "--eval-episodes", "1", "--eval-duration", "1.0",
+        "--eval-settle", "0.5"]
+METHODS = ("cncp", "conc", "rc")  # rc's run directory is given a corrupt config.json: it fails
+
+
+def sweep(root, *extra) -> int:
+    return main(["sweep", "paper", "--root", str(root), "--terrain", "flat", "--seeds", "1", "--methods", *METHODS,
+                 "--iterations", str(ITERATIONS), *SIZES, *EVAL, *extra, *TINY])
+
+
+def metrics_rows(run_dir) -> list[list[str]]:
+    if not (run_dir / "metrics.csv").is_file():
+        return []
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return list(csv.reader(f))[1:]
+
+
+def wait_for_rows(run_dir, rows: int, alive=lambda: True, timeout=180.0) -> None:
+    deadline = time.monotonic() + timeout
+    while len(metrics_rows(run_dir)) < rows:
+        assert alive() and time.monotonic() < deadline, f"{run_dir} never reached {rows} rows of metrics.csv"
+        time.sleep(0.02)
+
+
+def kill_the_worker_once_it_has_trained(run_dir, killed: dict) -> None:
+    """SIGKILL the Ray worker training `run_dir` (its pid is in the run's lock) once metrics.csv has 2 rows."""
+    wait_for_rows(run_dir, 2)
+    killed["pid"] = int(re.search(r"pid (\d+)", (run_dir / ".lock").read_text())[1])
+    assert killed["pid"] != os.getpid()
+    os.kill(killed["pid"], signal.SIGKILL)
+    killed["rows"] = metrics_rows(run_dir)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One sweep over cncp, conc and rc on flat ground. Before it, a `quietpaw train` of conc-flat-s0 is killed
+    after its second iteration, and rc-flat-s0 holds a corrupt config.json; during it, the Ray worker training
+    cncp-flat-s0 is killed after that run's second iteration."""
+    root = tmp_path_factory.mktemp("sweep") / "runs"
+    conc = root / "conc-flat-s0"
+    train = subprocess.Popen([sys.executable, "-m", "quietpaw.cli", "train", "--method", "conc", "--run-dir", str(conc),
+                              "--iterations", "50", "--no-progress", *SIZES, *TINY],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        wait_for_rows(conc, 2, alive=lambda: train.poll() is None)
+    finally:
+        train.send_signal(signal.SIGKILL)
+        train.wait()
+    before = metrics_rows(conc)
+    (root / "rc-flat-s0").mkdir()
+    (root / "rc-flat-s0" / "config.json").write_text("{not json")
+
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        killed: dict = {}
+        killer = threading.Thread(target=kill_the_worker_once_it_has_trained, args=(root / "cncp-flat-s0", killed))
+        killer.start()
+        started = time.monotonic()
+        code = sweep(root)
+        killer.join()
+        yield {"root": root, "code": code, "conc_before": before, "conc_checkpoint_then": None, "killed": killed,
+               "wall_s": time.monotonic() - started}
+    finally:
+        ray.shutdown()
+
+
+def test_a_tiny_sweep_trains_its_runs_and_reports_both_methods(swept):
+    root = swept["root"]
+    assert swept["code"] == 1  # rc failed
+    for name in ("cncp-flat-s0", "conc-flat-s0"):
+        assert load_checkpoint(root / name / "last.pt")["iteration"] == ITERATIONS
+    report = (root / "report" / "flat" / "report.md").read_text()
+    table1 = report.split("## Table I")[1].split("##")[0]
+    assert "| CNCP |" in table1 and "| CONC |" in table1 and "R&C" not in table1
+    assert (root / "report" / "flat" / "pareto_flat.png").is_file()
+    assert "vx (m/s)" in report.split("## Table II")[1]  # Table II per speed
+
+
+def test_a_failed_run_makes_the_report_partial_and_names_it(swept):
+    report = (swept["root"] / "report" / "flat" / "report.md").read_text()
+    header = report.split("## Table I")[0]
+    assert "Partial report" in header and "1 of 3 planned runs are missing" in header
+    assert re.search(r"rc-flat-s0 \(failed: .*config\.json", header)
+
+
+@pytest.mark.parametrize("name", ["conc-flat-s0", "cncp-flat-s0"])
+def test_a_run_killed_mid_way_is_resumed_with_each_iteration_once(swept, name, capsys):
+    run_dir = swept["root"] / name
+    before = swept["conc_before"] if name == "conc-flat-s0" else swept["killed"]["rows"]
+    rows = metrics_rows(run_dir)
+    assert [int(r[0]) for r in rows] == list(range(1, ITERATIONS + 1))
+    assert 2 <= len(before) < ITERATIONS  # killed mid-way
+    # resumed, not started over: the rows through the checkpoint it had are the killed process's own
+    kept = [r for r in rows if int(r[0]) <= 1]
+    assert kept == before[:1] and rows[1:] != before[1:ITERATIONS]
+
+
+def test_the_ray_worker_killed_was_a_training_worker_and_ray_retried_it(swept):
+    killed = swept["killed"]
+    assert killed["pid"] != os.getpid()
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed["pid"], 0)  # it is gone; the run finished in a retry
+
+
+def test_a_second_sweep_trains_nothing(swept, capsys):
+    root = swept["root"]
+    files = [root / n / f for n in ("cncp-flat-s0", "conc-flat-s0") for f in ("metrics.csv", "last.pt", "config.json")]
+    files.append(root / "report" / "flat" / "report.md")
+    stamps = [f.stat().st_mtime_ns for f in files]
+    capsys.readouterr()
+    assert sweep(root) == 1  # rc fails again
+    out = capsys.readouterr().out
+    assert [f.stat().st_mtime_ns for f in files] == stamps
+    assert "cncp-flat-s0: done already (iteration 6); skipped" in out
+    assert "conc-flat-s0: done already (iteration 6); skipped" in out
+    assert "report flat: up to date" in out and "0 trained now" in out
+
+
+def status_rows(root, capsys) -> dict[str, list[str]]:
+    capsys.readouterr()
+    assert main(["sweep", "status", "--root", str(root)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "---" not in line]
+    return {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines[1:])}
+
+
+def test_status_tells_pending_running_done_and_failed(swept, capsys):
+    root = swept["root"]
+    save_plan(root, make_plan("flat", 1, [*METHODS, "ppo"], iterations=ITERATIONS))  # ppo: planned, never started
+    lock = RunLock(root / "cncp-flat-s0")  # held here, through a descriptor of its own
+    try:
+        rows = status_rows(root, capsys)
+    finally:
+        lock.release()
+    assert rows["cncp-flat-s0"][0] == "running" and f"pid {os.getpid()}" in rows["cncp-flat-s0"][4]
+    assert rows["conc-flat-s0"][:3] == ["done", f"{ITERATIONS}/{ITERATIONS}", str(ITERATIONS)]
+    assert rows["rc-flat-s0"][0] == "failed" and "config.json" in rows["rc-flat-s0"][4]
+    assert rows["ppo-flat-s0"][:3] == ["pending", "—", "—"]
+    assert status_rows(root, capsys)["cncp-flat-s0"][0] == "done"  # the lock released
+
+
+def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_path, capsys):
+    root = tmp_path / "runs"
+    weights = [str(0.01 * k) for k in range(1, 9)]
+    assert main(["sweep", "paper", "--root", str(root), "--dry-run", "--seeds", "2", "--methods", "saferl", "morl",
+                 "--morl-weights", *weights, "--iterations", "10", "--num-envs", "100", "--samples-per-s", "1000",
+                 "--max-parallel", "4"]) == 0
+    out = capsys.readouterr().out
+    runs = re.findall(r"^\| (\S+-s\d\S*) \| pending \| 2 \| 0 \| 24,000 \|$", out, re.M)
+    assert len(runs) == 2 * 2 * 16 and "saferl-rough-s1-e0.6" in runs and "morl-flat-s0-w0.03" in runs
+    # 64 runs of 24,000 samples at 1,000 samples/s, 4 at once: 16 rounds of 24 s
+    assert "1,536,000 samples" in out and "about 0:06:24" in out
+    assert not root.exists()
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--methods", "morl"], "morl needs --morl-weights: 8 distinct cost weights"),
+    (["--methods", "cncp", "--device", "cuda:1"], "argument --device: invalid choice"),
+    (["--methods", "cncp", "--ppo.learning-rat", "3e-4"], "did you mean --ppo.learning-rate?"),
+    (["--methods", "cncp", "--eval-duration", "1", "--eval-settle", "2"], "--eval-settle 2: expected less than"),
+])
+def test_bad_input_is_one_line(argv, expected, tmp_path, capsys):
+    with pytest.raises(SystemExit) if "cuda:1" in argv else _no_exit():
+        code = main(["sweep", "paper", "--root", str(tmp_path / "runs"), *argv])
+        assert code == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "runs").exists()
+
+
+def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    assert main(["sweep", "paper", "--root", str(tmp_path / "runs"), "--methods", "cncp"]) == 2
+    assert capsys.readouterr().err == "quietpaw sweep: error: quietpaw sweep needs Ray: pip install 'quietpaw[sweep]'\n"
+
+
+class _no_exit:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
