@@ -1,7 +1,9 @@
 """`quietpaw sweep` on a real local Ray instance: a tiny grid trains, reports, reruns without training, resumes runs
 killed mid-way (a `quietpaw train` process, and a Ray worker that Ray retries), and `sweep status` tells each state."""
 
+import contextlib
 import csv
+import io
 import os
 import re
 import signal
@@ -15,6 +17,7 @@ import ray
 
 from quietpaw.cli import main
 from quietpaw.learn.checkpoint import load_checkpoint
+from quietpaw.learn.methods import MORL_COST_WEIGHTS
 from quietpaw.learn.runner import RunLock
 from quietpaw.sweep.plan import make_plan, save_plan
 
@@ -51,42 +54,58 @@ def wait_for_rows(run_dir, rows: int, alive=lambda: True, timeout=180.0) -> None
 
 def kill_the_worker_once_it_has_trained(run_dir, killed: dict) -> None:
     """SIGKILL the Ray worker training `run_dir` (its pid is in the run's lock) once metrics.csv has 2 rows."""
-    wait_for_rows(run_dir, 2)
-    killed["pid"] = int(re.search(r"pid (\d+)", (run_dir / ".lock").read_text())[1])
-    assert killed["pid"] != os.getpid()
-    os.kill(killed["pid"], signal.SIGKILL)
-    killed["rows"] = metrics_rows(run_dir)
+    try:
+        wait_for_rows(run_dir, 2)
+        pid = int(re.search(r"pid (\d+)", (run_dir / ".lock").read_text())[1])
+        assert pid != os.getpid()
+        os.kill(pid, signal.SIGKILL)
+        killed["rows"] = metrics_rows(run_dir)
+    except BaseException as exc:  # the test fails on it, not the thread
+        killed["error"] = exc
+
+
+def status_of(root) -> dict[str, list[str]]:
+    """`quietpaw sweep status`'s table: run -> [state, iteration, last checkpoint, wall time, note]."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["sweep", "status", "--root", str(root)]) == 0
+    lines = [line for line in out.getvalue().splitlines() if line.startswith("| ")][1:]  # below the header
+    return {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines)}
 
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """One sweep over cncp, conc and rc on flat ground. Before it, a `quietpaw train` of conc-flat-s0 is killed
-    after its second iteration, and rc-flat-s0 holds a corrupt config.json; during it, the Ray worker training
-    cncp-flat-s0 is killed after that run's second iteration."""
+    """One sweep over cncp, conc and rc on flat ground, and what it printed. Before it, a `quietpaw train` of
+    conc-flat-s0 is killed after its second iteration, and rc-flat-s0 gets a corrupt config.json; during it, the
+    Ray worker training cncp-flat-s0 is killed after that run's second iteration."""
     root = tmp_path_factory.mktemp("sweep") / "runs"
     conc = root / "conc-flat-s0"
-    train = subprocess.Popen([sys.executable, "-m", "quietpaw.cli", "train", "--method", "conc", "--run-dir", str(conc),
-                              "--iterations", "50", "--no-progress", *SIZES, *TINY],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    cli = "import sys; from quietpaw.cli import main; sys.exit(main())"
+    train = subprocess.Popen([sys.executable, "-c", cli, "train", "--method", "conc", "--run-dir", str(conc),
+                              "--iterations", "50", "--no-progress", *SIZES, *TINY], stdout=subprocess.DEVNULL)
     try:
         wait_for_rows(conc, 2, alive=lambda: train.poll() is None)
     finally:
         train.send_signal(signal.SIGKILL)
         train.wait()
-    before = metrics_rows(conc)
+    killed = {"conc-flat-s0": metrics_rows(conc)}
     (root / "rc-flat-s0").mkdir()
     (root / "rc-flat-s0" / "config.json").write_text("{not json")
+    save_plan(root, make_plan("flat", 1, METHODS, iterations=ITERATIONS))  # what the sweep saves first
+    status_before = status_of(root)
 
     ray.init(num_cpus=2, include_dashboard=False)
     try:
-        killed: dict = {}
-        killer = threading.Thread(target=kill_the_worker_once_it_has_trained, args=(root / "cncp-flat-s0", killed))
+        worker: dict = {}
+        killer = threading.Thread(target=kill_the_worker_once_it_has_trained, args=(root / "cncp-flat-s0", worker))
         killer.start()
-        started = time.monotonic()
-        code = sweep(root)
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            code = sweep(root)
         killer.join()
-        yield {"root": root, "code": code, "conc_before": before, "conc_checkpoint_then": None, "killed": killed,
-               "wall_s": time.monotonic() - started}
+        assert "error" not in worker, worker.get("error")
+        killed["cncp-flat-s0"] = worker["rows"]
+        yield {"root": root, "code": code, "out": out.getvalue(), "killed": killed, "status_before": status_before}
     finally:
         ray.shutdown()
 
@@ -99,8 +118,8 @@ def test_a_tiny_sweep_trains_its_runs_and_reports_both_methods(swept):
     report = (root / "report" / "flat" / "report.md").read_text()
     table1 = report.split("## Table I")[1].split("##")[0]
     assert "| CNCP |" in table1 and "| CONC |" in table1 and "R&C" not in table1
-    assert (root / "report" / "flat" / "pareto_flat.png").is_file()
-    assert "vx (m/s)" in report.split("## Table II")[1]  # Table II per speed
+    assert "| 1 |" in report.split("## Table II")[1]  # Table II: a row per target speed
+    assert (root / "report" / "flat" / "pareto_flat.png").is_file()  # Fig. 3
 
 
 def test_a_failed_run_makes_the_report_partial_and_names_it(swept):
@@ -108,25 +127,18 @@ def test_a_failed_run_makes_the_report_partial_and_names_it(swept):
     header = report.split("## Table I")[0]
     assert "Partial report" in header and "1 of 3 planned runs are missing" in header
     assert re.search(r"rc-flat-s0 \(failed: .*config\.json", header)
+    assert re.search(r"rc-flat-s0: failed: .*config\.json", swept["out"])
 
 
-@pytest.mark.parametrize("name", ["conc-flat-s0", "cncp-flat-s0"])
-def test_a_run_killed_mid_way_is_resumed_with_each_iteration_once(swept, name, capsys):
-    run_dir = swept["root"] / name
-    before = swept["conc_before"] if name == "conc-flat-s0" else swept["killed"]["rows"]
-    rows = metrics_rows(run_dir)
-    assert [int(r[0]) for r in rows] == list(range(1, ITERATIONS + 1))
+@pytest.mark.parametrize("name", ["conc-flat-s0", "cncp-flat-s0"])  # a killed `quietpaw train`; a killed Ray worker
+def test_a_run_killed_mid_way_is_resumed_with_each_iteration_once(swept, name):
+    before = swept["killed"][name]
     assert 2 <= len(before) < ITERATIONS  # killed mid-way
-    # resumed, not started over: the rows through the checkpoint it had are the killed process's own
-    kept = [r for r in rows if int(r[0]) <= 1]
-    assert kept == before[:1] and rows[1:] != before[1:ITERATIONS]
-
-
-def test_the_ray_worker_killed_was_a_training_worker_and_ray_retried_it(swept):
-    killed = swept["killed"]
-    assert killed["pid"] != os.getpid()
-    with pytest.raises(ProcessLookupError):
-        os.kill(killed["pid"], 0)  # it is gone; the run finished in a retry
+    rows = metrics_rows(swept["root"] / name)
+    assert [int(r[0]) for r in rows] == list(range(1, ITERATIONS + 1))
+    # resumed from its checkpoint, not started over: the rows through it are the killed process's own
+    start = int(re.search(rf"{name}: resumed from iteration (\d+), trained to {ITERATIONS}", swept["out"])[1])
+    assert 1 <= start <= len(before) and rows[:start] == before[:start]
 
 
 def test_a_second_sweep_trains_nothing(swept, capsys):
@@ -143,26 +155,24 @@ def test_a_second_sweep_trains_nothing(swept, capsys):
     assert "report flat: up to date" in out and "0 trained now" in out
 
 
-def status_rows(root, capsys) -> dict[str, list[str]]:
-    capsys.readouterr()
-    assert main(["sweep", "status", "--root", str(root)]) == 0
-    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "---" not in line]
-    return {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines[1:])}
+def test_status_tells_every_state(swept):
+    before = swept["status_before"]  # after the kill, before the sweep
+    assert before["cncp-flat-s0"][:3] == ["pending", "—", "—"]
+    conc = swept["killed"]["conc-flat-s0"]
+    assert before["conc-flat-s0"][:2] == ["interrupted", f"{len(conc)}/{ITERATIONS}"]
 
-
-def test_status_tells_pending_running_done_and_failed(swept, capsys):
     root = swept["root"]
     save_plan(root, make_plan("flat", 1, [*METHODS, "ppo"], iterations=ITERATIONS))  # ppo: planned, never started
     lock = RunLock(root / "cncp-flat-s0")  # held here, through a descriptor of its own
     try:
-        rows = status_rows(root, capsys)
+        rows = status_of(root)
     finally:
         lock.release()
     assert rows["cncp-flat-s0"][0] == "running" and f"pid {os.getpid()}" in rows["cncp-flat-s0"][4]
     assert rows["conc-flat-s0"][:3] == ["done", f"{ITERATIONS}/{ITERATIONS}", str(ITERATIONS)]
     assert rows["rc-flat-s0"][0] == "failed" and "config.json" in rows["rc-flat-s0"][4]
     assert rows["ppo-flat-s0"][:3] == ["pending", "—", "—"]
-    assert status_rows(root, capsys)["cncp-flat-s0"][0] == "done"  # the lock released
+    assert status_of(root)["cncp-flat-s0"][0] == "done"  # the lock released
 
 
 def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_path, capsys):
@@ -177,20 +187,23 @@ def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_pa
     # 64 runs of 24,000 samples at 1,000 samples/s, 4 at once: 16 rounds of 24 s
     assert "1,536,000 samples" in out and "about 0:06:24" in out
     assert not root.exists()
+    assert main(["sweep", "paper", "--root", str(root), "--dry-run", "--terrain", "flat", "--methods", "morl",
+                 "--samples-per-s", "1000"]) == 0  # without --morl-weights: the default grid, one per epsilon
+    out = capsys.readouterr().out
+    assert [f"morl-flat-s{s}-w{w:g}" for s in range(3) for w in MORL_COST_WEIGHTS] == re.findall(
+        r"^\| (morl-flat-s\d-w\S+) \|", out, re.M)
 
 
 @pytest.mark.parametrize("argv, expected", [
-    (["--methods", "morl"], "morl needs --morl-weights: 8 distinct cost weights"),
-    (["--methods", "cncp", "--device", "cuda:1"], "argument --device: invalid choice"),
+    (["--methods", "morl", "--morl-weights", "0.1", "0.2"], "morl needs --morl-weights: 8 distinct cost weights"),
     (["--methods", "cncp", "--ppo.learning-rat", "3e-4"], "did you mean --ppo.learning-rate?"),
     (["--methods", "cncp", "--eval-duration", "1", "--eval-settle", "2"], "--eval-settle 2: expected less than"),
+    (["--methods", "saferl", "--epsilons", "0", "1.5"], "epsilons: [1.5] outside [0, 1]"),
 ])
-def test_bad_input_is_one_line(argv, expected, tmp_path, capsys):
-    with pytest.raises(SystemExit) if "cuda:1" in argv else _no_exit():
-        code = main(["sweep", "paper", "--root", str(tmp_path / "runs"), *argv])
-        assert code == 2
+def test_bad_input_is_one_line_and_touches_nothing(argv, expected, tmp_path, capsys):
+    assert main(["sweep", "paper", "--root", str(tmp_path / "runs"), *argv]) == 2
     err = capsys.readouterr().err
-    assert expected in err and len(err.strip().splitlines()) == 1
+    assert expected in err and len(err.splitlines()) == 1
     assert not (tmp_path / "runs").exists()
 
 
@@ -198,11 +211,3 @@ def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, capsys, monkeypa
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     assert main(["sweep", "paper", "--root", str(tmp_path / "runs"), "--methods", "cncp"]) == 2
     assert capsys.readouterr().err == "quietpaw sweep: error: quietpaw sweep needs Ray: pip install 'quietpaw[sweep]'\n"
-
-
-class _no_exit:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False

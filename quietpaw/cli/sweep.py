@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from quietpaw.learn.loggers import LOGGERS
 from quietpaw.learn.methods import METHODS
@@ -29,7 +30,8 @@ def register(subparsers) -> None:
     paper.add_argument("--methods", nargs="+", choices=tuple(METHODS), default=tuple(METHODS), metavar="METHOD",
                        help=f"a subset of {', '.join(METHODS)} (default: all)")
     paper.add_argument("--morl-weights", type=float, nargs="+", default=(), metavar="W",
-                       help="Oracle MORL's cost weights w in r - w*c, one per evaluation epsilon (needed with morl)")
+                       help="Oracle MORL's cost weights w in r - w*c, one per evaluation epsilon (default: "
+                            "0.004 0.008 ... 0.512, doubling; needed with an --epsilons grid of another size)")
     paper.add_argument("--preset", choices=("cpu", "paper"), default="cpu", help="sizes (default: cpu)")
     paper.add_argument("--root", default="runs", help="folder of the run directories and the report (default: runs); "
                                                       "on a cluster, a path every node sees")
@@ -44,11 +46,13 @@ def register(subparsers) -> None:
     paper.add_argument("--samples-per-s", type=float, metavar="S",
                        help="with --dry-run: one run's throughput (default: measured here, as quietpaw bench train)")
     train = paper.add_argument_group("every run's config (default: the preset's)")
-    train.add_argument("--iterations", type=int)
-    train.add_argument("--num-envs", type=int)
-    train.add_argument("--checkpoint-every", type=int, metavar="N")
-    train.add_argument("--torch-threads", type=int, help="also the CPUs a run's task declares (the larger of the two)")
-    train.add_argument("--physics-threads", type=int)
+    train.add_argument("--iterations", type=int, metavar="N", help="PPO iterations of each run")
+    train.add_argument("--num-envs", type=int, metavar="N", help="parallel environments of each run")
+    train.add_argument("--checkpoint-every", type=int, metavar="N",
+                       help="write last.pt (and best.pt) every N iterations")
+    train.add_argument("--torch-threads", type=int, metavar="N",
+                       help="torch threads; a run's task declares the larger of the two thread counts as its CPUs")
+    train.add_argument("--physics-threads", type=int, metavar="N", help="simulation threads")
     train.add_argument("--device", choices=("cpu", "cuda"), help="the learner's device; cuda: each task asks Ray for "
                                                                  "a GPU")
     train.add_argument("--logger", choices=LOGGERS, default="tensorboard", help="(default: tensorboard)")
@@ -112,8 +116,6 @@ def run_paper(args: argparse.Namespace) -> int:
 
 def _dry_run(args: argparse.Namespace, plan, configs) -> int:
     """The plan: every run with its state, resources and remaining samples, then the estimated wall time."""
-    from pathlib import Path
-
     from quietpaw.sweep.plan import estimate, measure_samples_per_s, remaining_samples, resources
     from quietpaw.sweep.status import duration_text, run_status
 
@@ -136,7 +138,8 @@ def _dry_run(args: argparse.Namespace, plan, configs) -> int:
     if args.max_parallel is not None:
         slots, why = args.max_parallel, "--max-parallel"
     else:
-        slots, why = max(1, (os.cpu_count() or 1) // per_run), f"this machine's {os.cpu_count()} cores / {per_run} per run"
+        slots = max(1, (os.cpu_count() or 1) // per_run)
+        why = f"this machine's {os.cpu_count()} cores / {per_run} per run"
     est = estimate(list(samples.values()), samples_per_s, slots)
     print(f"\n{len(plan.runs)} planned runs, {est.runs} to train: {est.samples:,} samples at {est.samples_per_s:,.0f} "
           f"samples/s per run ({source}), {est.slots} at once ({why}): about {duration_text(est.wall_s)} (h:mm:ss) of "
@@ -145,8 +148,6 @@ def _dry_run(args: argparse.Namespace, plan, configs) -> int:
 
 
 def run_status(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from quietpaw.sweep.plan import load_plan
     from quietpaw.sweep.status import status_table, sweep_status
 

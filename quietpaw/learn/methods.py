@@ -14,6 +14,14 @@ from typing import Literal
 
 from quietpaw.config import ConfigError
 
+# Oracle MORL's default cost weights w in r - w c, one per evaluation epsilon (SPEC Sec. 2: "weights
+# spread so their noise levels span the range"). At the end of the cpu-preset CNCP run the mean
+# per-step reward was 0.015 and the mean per-step cost (E_t / E_ref) 0.12, so w = 0.13 weighs them
+# equally; doubling from 0.004 to 0.512 spans a penalty of 3 % to 4x the reward. A starting grid:
+# the trained runs' noise levels say where it needs moving (`quietpaw report` matches each weight
+# to the epsilon its level lands nearest).
+MORL_COST_WEIGHTS = (0.004, 0.008, 0.016, 0.032, 0.064, 0.128, 0.256, 0.512)
+
 
 @dataclass(frozen=True)
 class Method:

@@ -19,10 +19,10 @@ from pathlib import Path
 
 from quietpaw.cli.overrides import apply_overrides
 from quietpaw.cli.train import default_run_dir
-from quietpaw.config import ConfigError, load_json, save_json
+from quietpaw.config import ConfigError, from_dict, load_json, save_json
 from quietpaw.evaluate.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS, GridConfig
 from quietpaw.learn.config import TrainConfig, make_train_config
-from quietpaw.learn.methods import METHODS
+from quietpaw.learn.methods import METHODS, MORL_COST_WEIGHTS
 
 PLAN_FILE = "sweep.json"  # ROOT/sweep.json: the plan of the last sweep started in ROOT
 TERRAINS = {"flat": ("flat",), "rough": ("rough",), "both": ("flat", "rough")}  # --terrain -> grounds
@@ -60,7 +60,8 @@ class EvalSettings:
         """The `quietpaw eval` grid of the conditioned runs (at these epsilons), or of the others (each at its
         own epsilon, or none); a bad value is a ConfigError naming it."""
         if self.duration_s is not None and not self.settle_s < self.duration_s:
-            raise ConfigError(f"--eval-settle {self.settle_s:g}: expected less than --eval-duration {self.duration_s:g}")
+            raise ConfigError(f"--eval-settle {self.settle_s:g}: expected less than --eval-duration "
+                              f"{self.duration_s:g}")
         return GridConfig(epsilons=self.epsilons if conditioned else None, speeds=self.speeds, terrain=terrain,
                           episodes=self.episodes, duration_s=self.duration_s, settle_s=self.settle_s,
                           physics_threads=physics_threads)
@@ -83,17 +84,13 @@ class SweepPlan:
     evaluation: EvalSettings = field(default_factory=EvalSettings)
     runs: tuple[PlannedRun, ...] = ()
 
-    @property
-    def terrains(self) -> tuple[str, ...]:
-        """The planned terrains, in plan order."""
-        return tuple(dict.fromkeys(run.terrain for run in self.runs))
-
 
 def make_plan(terrain: str = "both", seeds: int = 3, methods: Sequence[str] = tuple(METHODS),
               morl_weights: Sequence[float] = (), preset: str = "cpu", iterations: int | None = None,
               evaluation: EvalSettings | None = None, **shared) -> SweepPlan:
     """The grid for `terrain` ("flat", "rough" or "both"), seeds 0..seeds-1 and `methods` (in METHODS order).
-    `morl_weights`: the Oracle MORL cost weights, one per epsilon of `evaluation` (needed with morl).
+    `morl_weights`: the Oracle MORL cost weights, one per epsilon of `evaluation` (default, for the
+    8 epsilons of SPEC Sec. 4: `learn.methods.MORL_COST_WEIGHTS`).
     `shared`: the other `SweepPlan` fields (num_envs, checkpoint_interval, ..., overrides, logger)."""
     if terrain not in TERRAINS:
         raise ConfigError(f"terrain {terrain!r}: expected one of {list(TERRAINS)}")
@@ -105,6 +102,8 @@ def make_plan(terrain: str = "both", seeds: int = 3, methods: Sequence[str] = tu
     evaluation = evaluation or EvalSettings()
     evaluation.grid(conditioned=True)  # its checks, before anything runs
     if any(METHODS[m].takes_cost_weight for m in methods):
+        if not morl_weights and len(evaluation.epsilons) == len(MORL_COST_WEIGHTS):
+            morl_weights = MORL_COST_WEIGHTS
         if len(morl_weights) != len(evaluation.epsilons) or len(set(morl_weights)) != len(morl_weights):
             raise ConfigError(f"morl needs --morl-weights: {len(evaluation.epsilons)} distinct cost weights, one per "
                               f"evaluation epsilon (the report matches them one to one; got "
@@ -162,6 +161,7 @@ def resources(cfg: TrainConfig) -> dict[str, int]:
 
 
 def save_plan(root: str | os.PathLike, plan: SweepPlan) -> Path:
+    """Write ROOT/sweep.json (atomically), the plan `quietpaw sweep status` reads."""
     path = Path(root) / PLAN_FILE
     save_json(path, plan)
     return path
@@ -169,8 +169,6 @@ def save_plan(root: str | os.PathLike, plan: SweepPlan) -> Path:
 
 def load_plan(root: str | os.PathLike) -> SweepPlan:
     """ROOT/sweep.json; FileNotFoundError in one line when no sweep was started in ROOT."""
-    from quietpaw.config import from_dict
-
     path = Path(root) / PLAN_FILE
     if not path.is_file():
         raise FileNotFoundError(f"no sweep in {root} (no {path}); `quietpaw sweep paper --root {root}` plans one")
@@ -204,11 +202,13 @@ def estimate(samples: Sequence[int], samples_per_s: float, slots: int) -> Estima
     that frees first)."""
     if not (math.isfinite(samples_per_s) and samples_per_s > 0):
         raise ConfigError(f"--samples-per-s {samples_per_s}: expected a positive throughput")
+    if slots < 1:
+        raise ConfigError(f"--max-parallel {slots}: expected a positive number of runs")
     todo = sorted((s for s in samples if s > 0), reverse=True)
-    loads = [0.0] * max(slots, 1)
+    loads = [0.0] * slots
     for s in todo:
         loads[loads.index(min(loads))] += s / samples_per_s
-    return Estimate(len(todo), sum(todo), samples_per_s, max(slots, 1), max(loads))
+    return Estimate(len(todo), sum(todo), samples_per_s, slots, max(loads))
 
 
 def measure_samples_per_s(cfg: TrainConfig) -> float:

@@ -128,8 +128,10 @@ def status_table(rows: list[RunStatus], iterations: int) -> str:
     """The rows as a markdown table, then the count per state."""
     lines = ["| run | state | iteration | last checkpoint | wall time | note |", "|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r.name} | {r.state} | {'—' if r.iteration is None else f'{r.iteration}/{iterations}'} | "
-                     f"{'—' if r.checkpoint is None else r.checkpoint} | {duration_text(r.wall_s)} | {r.note.replace('|', '/')} |")
+        iteration = "—" if r.iteration is None else f"{r.iteration}/{iterations}"
+        checkpoint = "—" if r.checkpoint is None else r.checkpoint
+        lines.append(f"| {r.name} | {r.state} | {iteration} | {checkpoint} | {duration_text(r.wall_s)} | "
+                     f"{r.note.replace('|', '/')} |")
     counts = {state: sum(r.state == state for r in rows) for state in dict.fromkeys(r.state for r in rows)}
     lines.append("\n" + ", ".join(f"{n} {state}" for state, n in counts.items()) + f" of {len(rows)} planned runs")
     return "\n".join(lines)

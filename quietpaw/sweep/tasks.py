@@ -196,7 +196,7 @@ def _reported(ray, ref, terrain: str, result: SweepResult, max_retries: int, say
         say(f"report {terrain}: failed: {reason}")
         return
     result.reports.append(outcome)
-    partial = f" (partial: {len(outcome.missing)} planned runs missing)" if outcome.missing else ""
+    partial = f" (partial: {len(outcome.missing)} planned run(s) missing)" if outcome.missing else ""
     if outcome.path is None:
         say(f"report {terrain}: no run of this terrain is done; no report (one already there is an earlier sweep's)")
     else:
