@@ -22,7 +22,10 @@ class CurriculumConfig:
 
     centre_fraction: float = 0.2  # decay centre as a fraction of the run (paper: 2k of 10k)
     width_fraction: float = 0.02  # sigmoid width w as a fraction of the run; 95% -> 5% takes ~6 w
-    final_scale: float = 0.0  # gait-reward multiplier reached at the end of the decay
+    # Gait-reward multiplier reached at the end of the decay. The paper decays them to 0; kept at 0.25 the
+    # gait clock still asks for steps, so a strict epsilon softens its touchdowns instead of halving its
+    # cadence or standing (docs/training.md, "Cost gradient per speed").
+    final_scale: float = 0.25
 
     def __post_init__(self) -> None:
         for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0)):
