@@ -134,6 +134,13 @@ def test_morl_without_one_run_per_epsilon_shows_dash(tmp_path):
     assert cells[(TRACKING, "Oracle MORL")] == ["0.500 ± 0.000", "0.600 ± 0.000"]
 
 
+def test_a_preface_stands_right_after_the_title(tmp_path):
+    folder = write_csv(tmp_path / "eval", synthetic_rows())
+    plain = write_report([folder], tmp_path / "plain").read_text().split("\n\n")
+    with_preface = write_report([folder], tmp_path / "out", preface="Partial: two runs missing.").read_text()
+    assert with_preface.split("\n\n") == [plain[0], "Partial: two runs missing.", *plain[1:]]
+
+
 def expected_front_metric(rows, method, terrain, vx, seed, ref=(1.0, 1.5)):
     points = np.array([(r["cost"], r["tracking_error"]) for r in rows if r["method"] == method
                        and r["terrain"] == terrain and r["vx"] == vx and r["seed"] == seed])

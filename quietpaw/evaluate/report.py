@@ -424,12 +424,14 @@ def _impact_figure(rows: list[EvalRow], path: Path) -> bool:
 
 
 def write_report(
-    eval_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, ref: tuple[float, float] = (1.0, 1.5)
+    eval_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, ref: tuple[float, float] = (1.0, 1.5),
+    preface: str | None = None,
 ) -> Path:
     """Write `out_dir/report.md` and its PNG figures from the eval.csv of `eval_dirs`.
 
     `ref` is the hypervolume reference point (normalized cost, tracking error m/s);
     both objectives are divided by it before computing the Table II metrics.
+    `preface`: a paragraph put right after the title (the sweep says there which runs went in).
     """
     if len(ref) != 2 or not all(math.isfinite(v) and v > 0 for v in ref):
         raise ValueError(f"ref: expected two positive numbers (cost, tracking error m/s), got {ref!r}")
@@ -441,6 +443,7 @@ def write_report(
     grid = epsilon_grid(rows)
     parts = [
         "# QuietPaw evaluation report",
+        *([preface] if preface else []),
         f"Inputs: {', '.join(str(d) for d in eval_dirs)} ({len(rows)} rows). "
         "Seeds per method: " + ", ".join(f"{METHODS[m].label} {n}" for m, n in seeds.items() if n) + ".",
         f"Evaluation grid: ε ∈ {_fmt(grid)}; vx ∈ {_fmt(sorted({r.vx for r in rows}))} m/s.",

@@ -68,7 +68,7 @@ class RunLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.read(fd, 512).decode(errors="replace").strip() or "another process"
+            holder = read_holder(fd)
             os.close(fd)
             raise RunDirectoryBusy(f"run directory {run_dir} is in use by {holder}: one writer per run; wait for "
                                    f"it to end (or stop it), or choose another --run-dir") from None
@@ -85,6 +85,11 @@ class RunLock:
             self._fd = None
 
     __del__ = release
+
+
+def read_holder(fd: int) -> str:
+    """Who holds a run's lock, as `RunLock` wrote it into the file open at `fd` (pid, host and start)."""
+    return os.read(fd, 512).decode(errors="replace").strip() or "another process"
 
 
 def env_seed(seed: int, iteration: int) -> int:

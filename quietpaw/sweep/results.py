@@ -16,11 +16,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from quietpaw.config import atomic_write_bytes, load_json, save_json, to_dict
+from quietpaw.config import load_json, save_json, to_dict
 from quietpaw.evaluate.report import TERRAINS
 from quietpaw.learn.methods import METHODS
 from quietpaw.sweep.plan import SweepPlan
-from quietpaw.sweep.status import checkpoint_iteration, failure_reason, is_done
+from quietpaw.sweep.status import checkpoint_iteration, failure_reason, finished
 
 REPORT_DIR = "report"  # ROOT/report/TERRAIN/
 INPUTS_FILE = "sweep-inputs.json"
@@ -47,12 +47,13 @@ def report_terrain(root: str, plan: SweepPlan, terrain: str, threads: int) -> Re
     out = base / REPORT_DIR / terrain
     planned = [run for run in plan.runs if run.terrain == terrain]
     failed = {run.name: reason for run in planned if (reason := failure_reason(base / run.name)) is not None}
-    runs = [run for run in planned if run.name not in failed and is_done(base / run.name, plan.iterations)]
+    checkpoints = {run.name: checkpoint_iteration(base / run.name) for run in planned if run.name not in failed}
+    runs = [run for run in planned if run.name in checkpoints and finished(checkpoints[run.name], plan.iterations)]
     missing = {run.name: f"failed: {failed[run.name]}" if run.name in failed else "not finished"
                for run in planned if run not in runs}
     if not runs:
         return ReportOutcome(terrain, None, False, 0, missing)
-    inputs = json.loads(json.dumps({"runs": {run.name: checkpoint_iteration(base / run.name) for run in runs},
+    inputs = json.loads(json.dumps({"runs": {run.name: checkpoints[run.name] for run in runs},
                                     "missing": missing, "evaluation": to_dict(plan.evaluation)}))
     report = out / REPORT_NAME
     if report.is_file() and (out / INPUTS_FILE).is_file() and load_json(out / INPUTS_FILE) == inputs:
@@ -65,9 +66,7 @@ def report_terrain(root: str, plan: SweepPlan, terrain: str, threads: int) -> Re
             eval_dirs.append(out / "eval" / group)
             evaluate_runs(members, eval_dirs[-1], plan.evaluation.grid(conditioned, terrain, threads), force=True,
                           progress=False, on_warning=lambda text: print(f"eval {terrain}: warning: {text}"))
-    report = write_report(eval_dirs, out)
-    title, body = report.read_text().split("\n\n", 1)
-    atomic_write_bytes(report, f"{title}\n\n{_header(terrain, len(planned), missing)}\n\n{body}".encode())
+    report = write_report(eval_dirs, out, preface=_header(terrain, len(planned), missing))
     save_json(out / INPUTS_FILE, inputs)
     return ReportOutcome(terrain, report, True, len(runs), missing)
 

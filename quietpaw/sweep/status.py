@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quietpaw.config import load_json, save_json
-from quietpaw.learn.runner import LOCK_FILE
+from quietpaw.learn.runner import LOCK_FILE, read_holder
 from quietpaw.sweep.plan import SweepPlan
 
 FAILURE_FILE = "sweep-failure.json"  # RUN/sweep-failure.json: why the run's last task failed
@@ -49,7 +49,7 @@ def lock_holder(run_dir: Path) -> str | None:
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
-        return os.read(fd, 512).decode(errors="replace").strip() or "another process"
+        return read_holder(fd)
     finally:
         os.close(fd)  # drops the shared lock, if it was taken
     return None
@@ -63,8 +63,8 @@ def checkpoint_iteration(run_dir: Path) -> int | None:
     return int(load_checkpoint(path)["iteration"]) if path.is_file() else None
 
 
-def is_done(run_dir: Path, iterations: int) -> bool:
-    checkpoint = checkpoint_iteration(run_dir)
+def finished(checkpoint: int | None, iterations: int) -> bool:
+    """Whether a run whose last.pt is at `checkpoint` (None: none yet) is done at `iterations`."""
     return checkpoint is not None and checkpoint >= iterations
 
 
@@ -111,7 +111,7 @@ def run_status(run_dir: Path, iterations: int) -> RunStatus:
         state, note = "running", holder
     elif reason is not None:
         state, note = "failed", reason
-    elif checkpoint is not None and checkpoint >= iterations:
+    elif finished(checkpoint, iterations):
         state = "done"
     elif iteration is not None or checkpoint is not None or (run_dir / "config.json").is_file():
         state = "interrupted"

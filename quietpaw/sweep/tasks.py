@@ -25,7 +25,7 @@ from quietpaw.config import ConfigError, flatten, from_dict, load_json, to_dict
 from quietpaw.learn.config import TrainConfig
 from quietpaw.sweep.plan import PlannedRun, SweepPlan, resources, save_plan
 from quietpaw.sweep.results import ReportOutcome, report_terrain
-from quietpaw.sweep.status import checkpoint_iteration, clear_failure, record_failure
+from quietpaw.sweep.status import checkpoint_iteration, clear_failure, finished, record_failure
 
 RAY_MISSING = "quietpaw sweep needs Ray: pip install 'quietpaw[sweep]'"
 RESUMABLE = ("iterations", "torch_threads", "physics_threads", "checkpoint_interval", "device")  # Runner.resume's
@@ -68,7 +68,7 @@ def train_run(cfg: TrainConfig, run_dir: str, logger: str) -> RunOutcome:
     if started:
         check_same_run(path, cfg)
     checkpoint = checkpoint_iteration(path)
-    if checkpoint is not None and checkpoint >= cfg.iterations:
+    if finished(checkpoint, cfg.iterations):
         return RunOutcome(path.name, "skipped", checkpoint, checkpoint)
     learner_device(cfg.device)  # this node has the GPU asked for
     check_memory(cfg.num_envs)
