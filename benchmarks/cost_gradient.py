@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 
 import numpy as np
 import torch
 
+from quietpaw.cli import one_line
 from quietpaw.config import from_dict
 from quietpaw.learn.checkpoint import load_checkpoint
 from quietpaw.learn.config import TrainConfig
@@ -34,6 +36,9 @@ def main() -> None:
     p.add_argument("--envs", type=int, default=256, help="environments, split evenly over the speeds")
     p.add_argument("--warmup", type=int, default=2, help="rollouts collected before the measured one")
     args = p.parse_args()
+    if args.envs < len(SPEEDS) or args.warmup < 0:
+        raise ValueError(f"--envs {args.envs} --warmup {args.warmup}: expected at least {len(SPEEDS)} envs (one per "
+                         f"speed) and warm-up rollouts >= 0")
     ckpt = load_checkpoint(f"{args.run}/last.pt")
     saved = from_dict(TrainConfig, ckpt["config"])
     cfg = dataclasses.replace(saved, num_envs=args.envs, torch_threads=2, physics_threads=2,
@@ -65,4 +70,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (ValueError, OSError) as exc:  # bad input: one line, as the quietpaw commands print it
+        print(f"cost_gradient.py: error: {one_line(exc)}", file=sys.stderr)
+        sys.exit(2)

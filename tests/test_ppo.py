@@ -80,9 +80,9 @@ def test_a_config_saved_before_the_level_gradient_loads_as_it_was_trained():
     assert from_dict(TrainConfig, saved).lagrange.level_gradient is False
 
 
-def bandit_update(lagrange: list[float]) -> tuple[torch.Tensor, torch.Tensor]:
+def bandit_update(lagrange: list[float], cost_scale: list[float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Two envs (eps 0 and 1, CONC actor) where both reward and cost equal the first action;
-    returns that action's mean per env before and after one update."""
+    returns that action's mean per env before and after one update (with `cost_scale` on each env's A_c)."""
     torch.manual_seed(0)
     m = ActorCritic(CONDITIONINGS["concat"], 4, 4, 12, NET, 1.0, False)
     eps, obs, zeros = torch.tensor([0.0, 1.0]), torch.zeros(2, 4), torch.zeros(2)
@@ -97,7 +97,8 @@ def bandit_update(lagrange: list[float]) -> tuple[torch.Tensor, torch.Tensor]:
         st.compute_returns(zeros, zeros, gamma=0.0, gae_lambda=0.95)  # advantage = the action itself
         before = m.distribution(obs, eps).mean[:, 0]
     cfg = PPOConfig(num_minibatches=1, entropy_coef=0.0, schedule="fixed", learning_rate=3e-3)
-    PPOLagrangian(m, cfg).update(st, torch.tensor(lagrange), torch.Generator().manual_seed(0))
+    PPOLagrangian(m, cfg).update(st, torch.tensor(lagrange), torch.Generator().manual_seed(0),
+                                 None if cost_scale is None else torch.tensor(cost_scale))
     with torch.no_grad():
         return before, m.distribution(obs, eps).mean[:, 0]
 
@@ -108,6 +109,8 @@ def test_update_follows_each_environments_lagrangian_advantage():
     before, after = bandit_update([0.0, 10.0])
     assert after[0] > before[0]  # env 0 (lambda 0) still pushes a0 up
     assert after[1] < before[1]  # env 1: (A_r - 10 A_c) / 11 < 0, its cost wins and a0 goes down
+    before, after = bandit_update([0.0, 10.0], cost_scale=[1.0, 1e-3])
+    assert after[1] > before[1]  # env 1's cost advantages scaled to ~0 before standardizing: its reward wins
 
 
 def test_gae_matches_hand_computation_and_stops_at_dones():

@@ -199,11 +199,13 @@ def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_pa
     (["--methods", "cncp", "--ppo.learning-rat", "3e-4"], "did you mean --ppo.learning-rate?"),
     (["--methods", "cncp", "--eval-duration", "1", "--eval-settle", "2"], "--eval-settle 2: expected less than"),
     (["--methods", "saferl", "--epsilons", "0", "1.5"], "epsilons: [1.5] outside [0, 1]"),
+    (["--methods", "cncp", "--dry-run", "--samples-per-s", "100", "--max-parallel", "0"],
+     "--max-parallel 0: expected a positive number of runs"),
 ])
 def test_bad_input_is_one_line_and_touches_nothing(argv, expected, tmp_path, capsys):
     assert main(["sweep", "paper", "--root", str(tmp_path / "runs"), *argv]) == 2
-    err = capsys.readouterr().err
-    assert expected in err and len(err.splitlines()) == 1
+    out, err = capsys.readouterr()
+    assert expected in err and len(err.splitlines()) == 1 and out == ""
     assert not (tmp_path / "runs").exists()
 
 

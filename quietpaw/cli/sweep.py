@@ -123,24 +123,24 @@ def _dry_run(args: argparse.Namespace, plan, configs) -> int:
     states = {run.name: run_status(root / run.name, plan.iterations) for run in plan.runs}
     samples = {name: 0 if states[name].state == "done" else remaining_samples(cfg, states[name].checkpoint)
                for name, cfg in configs.items()}
-    print("| run | state | CPUs | GPUs | samples to train |\n|---|---|---|---|---|")
-    for name, cfg in configs.items():
-        need = resources(cfg)
-        print(f"| {name} | {states[name].state} | {need['num_cpus']} | {need['num_gpus']} | {samples[name]:,} |")
     first = next(iter(configs.values()))
     per_run = resources(first)["num_cpus"]
+    if args.max_parallel is not None:
+        slots, why = args.max_parallel, "--max-parallel"
+    else:
+        slots = max(1, (os.cpu_count() or 1) // per_run)
+        why = f"this machine's {os.cpu_count()} cores / {per_run} per run"
     if args.samples_per_s is not None:
         samples_per_s, source = args.samples_per_s, "--samples-per-s"
     else:
         print(f"measuring one run's throughput here ({first.num_envs} envs; --samples-per-s skips this) ...",
               file=sys.stderr, flush=True)
         samples_per_s, source = measure_samples_per_s(first), "measured here, quietpaw bench train"
-    if args.max_parallel is not None:
-        slots, why = args.max_parallel, "--max-parallel"
-    else:
-        slots = max(1, (os.cpu_count() or 1) // per_run)
-        why = f"this machine's {os.cpu_count()} cores / {per_run} per run"
-    est = estimate(list(samples.values()), samples_per_s, slots)
+    est = estimate(list(samples.values()), samples_per_s, slots)  # a bad value is one line, before the table
+    print("| run | state | CPUs | GPUs | samples to train |\n|---|---|---|---|---|")
+    for name, cfg in configs.items():
+        need = resources(cfg)
+        print(f"| {name} | {states[name].state} | {need['num_cpus']} | {need['num_gpus']} | {samples[name]:,} |")
     print(f"\n{len(plan.runs)} planned runs, {est.runs} to train: {est.samples:,} samples at {est.samples_per_s:,.0f} "
           f"samples/s per run ({source}), {est.slots} at once ({why}): about {duration_text(est.wall_s)} (h:mm:ss) of "
           f"wall time, then the evaluation. Nothing was started (--dry-run).")
