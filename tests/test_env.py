@@ -179,7 +179,9 @@ def test_bad_config_values_raise_clear_errors():
     with pytest.raises(ConfigError, match="steel"):
         cost_mod.CostConfig(form="steel")
     with pytest.raises(ValueError, match="1.5"):
-        Go2Env(quiet_cfg(), 1, num_threads=1).set_gait_reward_scale(1.5)
+        Go2Env(quiet_cfg(), 1, num_threads=1).set_gait_reward_scales({"feet_clearance": 1.5})
+    with pytest.raises(ValueError, match="orientation"):
+        Go2Env(quiet_cfg(), 1, num_threads=1).set_gait_reward_scales({"orientation": 0.5})
     env = Go2Env(quiet_cfg(), 2, num_threads=1)
     env.reset()
     with pytest.raises(ValueError, match=r"\(2, 12\)"):

@@ -216,7 +216,7 @@ def test_cli_writes_the_report_for_the_terrains_present(tmp_path, capsys):
 
 
 def test_noise_knob_table_reads_the_optional_noise_columns(tmp_path):
-    from quietpaw.evaluate.report import knob_table, load_eval
+    from quietpaw.evaluate.report import binding_table, knob_table, load_eval
 
     rows = synthetic_rows()
     for r in rows:  # the level follows c_hat (dL 20), the microphone the level plus 90 dB
@@ -229,5 +229,10 @@ def test_noise_knob_table_reads_the_optional_noise_columns(tmp_path):
     assert [c[2].strip() for c in cncp] == ["0", "1"]
     # CNCP: c_hat = eps + 0.05 at both speeds and seeds -> level -19.0 / 0.0 dB, mic 71.0 / 90.0 dB(A)
     assert [float(c[4]) for c in cncp] == [-19.0, 0.0] and [float(c[5]) for c in cncp] == [71.0, 90.0]
+    per_speed = [line.split("|")[1:-1] for line in binding_table(loaded).splitlines()[2:]
+                 if line.startswith("| CNCP | Even")]
+    # c_hat = min(1, eps + 0.05): at eps 1 it is 1, so the constraint binds below 1; -19 dB and -19 dB(A)
+    assert [c[2].strip() for c in per_speed] == [f"{v:g}" for v in SPEEDS]
+    assert all((float(c[3]), float(c[4]), float(c[5])) == (1.0, -19.0, -19.0) for c in per_speed)
     without = knob_table(load_eval([write_csv(tmp_path / "without", rows)]))
     assert "| CNCP | Even | 0 | 0.050 | — | — | — | — |" in without  # older eval.csv: not measured

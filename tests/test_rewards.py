@@ -95,7 +95,7 @@ def test_term_value(name):
 def test_combine_multiplies_the_positive_part_by_the_exponential_of_the_negative_one():
     values = {"tracking_lin_vel": np.array([0.8]), "orientation": np.array([0.01]), "feet_clearance": np.array([1e-3])}
     dt, gait = 0.02, 0.5
-    reward, scaled = rewards.combine(CFG, values, dt, gait)
+    reward, scaled = rewards.combine(CFG, values, dt, {"feet_clearance": gait})
     pos = CFG.tracking_lin_vel * dt * 0.8
     neg = CFG.orientation * dt * 0.01 + CFG.feet_clearance * dt * gait * 1e-3  # a gait term: times the gait scale
     assert reward[0] == pytest.approx(pos * np.exp(neg / CFG.sigma_neg))

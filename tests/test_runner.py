@@ -20,7 +20,7 @@ from quietpaw.learn.config import NetworkConfig, TrainConfig, make_train_config
 from quietpaw.learn.policy import load_policy
 from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock
 from quietpaw.learn.trainer import METRICS, learner_device
-from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale
+from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale, gait_term_scales
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
@@ -219,6 +219,20 @@ def test_curriculum_decays_gait_rewards_at_a_fraction_of_the_run():
     assert gait_reward_scale(cfg, 200, 1000) == pytest.approx(gait_reward_scale(cfg, 2000, 10000))
     scales = [gait_reward_scale(cfg, k, 1000) for k in range(1000)]
     assert all(a >= b for a, b in zip(scales, scales[1:]))
+
+
+def test_released_gait_terms_decay_to_zero_while_the_others_keep_the_final_scale():
+    cfg = CurriculumConfig(final_scale=0.25, released=("feet_clearance",))
+    start, centre, end = (gait_term_scales(cfg, k, 1000) for k in (0, 200, 1000))
+    assert set(end) == {"tracking_contacts_shaped_force", "tracking_contacts_shaped_vel", "feet_clearance",
+                        "raibert_heuristic"}
+    assert start["feet_clearance"] > 0.999 and start["raibert_heuristic"] > 0.999
+    assert centre["feet_clearance"] == pytest.approx(0.5) and centre["raibert_heuristic"] == pytest.approx(0.625)
+    assert end["feet_clearance"] == pytest.approx(0.0, abs=1e-9) and end["tracking_contacts_shaped_force"] == 0.25
+    with pytest.raises(ConfigError, match="'orientation' is not a gait reward term"):
+        CurriculumConfig(released=("orientation",))
+    old = from_dict(CurriculumConfig, {"centre_fraction": 0.2, "width_fraction": 0.02, "final_scale": 0.25})
+    assert old.released == () and gait_term_scales(old, 1000, 1000)["feet_clearance"] == 0.25
 
 
 def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_path, capsys):

@@ -318,6 +318,38 @@ def knob_table(rows: list[EvalRow]) -> str | None:
     return markdown_table(["Method", "Terrain", "ε", *(h for _, h, _ in KNOB_COLUMNS)], lines)
 
 
+def binding_table(rows: list[EvalRow]) -> str | None:
+    """Per conditioned method, terrain and target speed: where on the epsilon axis the
+    constraint starts to bind and what the knob moves there; None without conditioned rows.
+
+    The constraint c_hat <= eps binds for eps below the c_hat of the largest epsilon (the gait
+    the policy chooses when it is asked for nothing); the changes are smallest minus largest
+    epsilon, means over seeds.
+    """
+    grid = epsilon_grid(rows)
+    cells = _group((r for r in rows if r.method in CONDITIONED and math.isfinite(r.epsilon)),
+                   lambda r: (r.method, r.terrain, r.vx))
+    if len(grid) < 2 or not cells:
+        return None
+
+    def mean(cell: list[EvalRow], eps: float, column: str) -> float:
+        return _finite_mean(getattr(r, column) for r in cell if r.epsilon == eps)
+
+    def cell_text(value: float, digits: int) -> str:
+        return f"{value:.{digits}f}" if math.isfinite(value) else NO_DATA
+
+    lines = []
+    for (method, terrain, vx), cell in sorted(cells.items(), key=lambda kv: (list(METHODS).index(kv[0][0]),
+                                                                             kv[0][1], kv[0][2])):
+        lo, hi = grid[0], grid[-1]
+        lines.append([METHODS[method].label, TERRAINS[terrain], f"{vx:g}", cell_text(mean(cell, hi, "cost"), 2),
+                      *(cell_text(mean(cell, lo, c) - mean(cell, hi, c), 1) for c in ("cost_db", "db_a")),
+                      cell_text(mean(cell, hi, "tracking_error"), 2), cell_text(mean(cell, lo, "tracking_error"), 2)])
+    return markdown_table(["Method", "Terrain", "vx (m/s)", f"binds below ε = c_hat at ε {grid[-1]:g}",
+                           f"level change ε {grid[-1]:g} → {grid[0]:g} (dB)", "mic change (dB(A))",
+                           f"tracking at ε {grid[-1]:g} (m/s)", f"tracking at ε {grid[0]:g} (m/s)"], lines)
+
+
 TABLE2_COLUMNS = (  # FrontMetrics field, header, lower is better
     ("hypervolume", "Hypervolume ↑", False),
     ("sparsity_std", "Sparsity (std of gaps) ↓", True),
@@ -463,7 +495,11 @@ def write_report(
                   "normalized cost; its level is 10 log10(E_bar / E_ref) (acoustic cost); the microphone "
                   "is the simulated one (docs/audio.md); touchdown speed is the mean normal approach "
                   "speed and cadence the touchdowns per second, so quieter steps and fewer steps are "
-                  "told apart. — where the evaluation did not measure it."]
+                  "told apart. — where the evaluation did not measure it.",
+                  "### Per target speed: where the constraint binds", binding_table(rows),
+                  "Above the c_hat the policy reaches when asked for nothing (its largest ε), the "
+                  "constraint is slack and ε has nothing to act on; the reach of the knob at a speed is "
+                  "what the policy does below that point."]
     parts.append("## Table II — hypervolume and sparsity per target speed (×10⁻²)")
     note = (
         f"Reference point (normalized cost, tracking error) = ({ref[0]:g}, {ref[1]:g} m/s). "

@@ -24,7 +24,7 @@ from quietpaw.learn.lagrange import PIDLagrangian
 from quietpaw.learn.methods import get_method
 from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
 from quietpaw.learn.storage import RolloutStorage, bootstrap
-from quietpaw.task.curriculum import gait_reward_scale
+from quietpaw.task.curriculum import gait_reward_scale, gait_term_scales
 
 if TYPE_CHECKING:
     from quietpaw.task.env import StepResult
@@ -58,8 +58,8 @@ class TaskEnv(Protocol):
         """One policy step of actions [N, num_actions]; info holds "tracking_error", "diverged",
         "episode" (means over the episodes that ended) and "episode_cost" (NaN where none ended)."""
 
-    def set_gait_reward_scale(self, scale: float) -> None:
-        """The gait-reward curriculum's multiplier for the coming iteration."""
+    def set_gait_reward_scales(self, scales: dict[str, float]) -> None:
+        """The gait-reward curriculum's multiplier of each gait term for the coming iteration."""
 
     def state_dict(self) -> dict: ...
 
@@ -202,7 +202,7 @@ class Trainer:
         under "episode", the env's means over the episodes that ended during the rollout."""
         cfg = self.cfg
         scale = gait_reward_scale(cfg.curriculum, iteration, cfg.iterations)
-        self.env.set_gait_reward_scale(scale)
+        self.env.set_gait_reward_scales(gait_term_scales(cfg.curriculum, iteration, cfg.iterations))
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()

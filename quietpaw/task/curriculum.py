@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 from quietpaw.config import ConfigError
+from quietpaw.task.rewards import TERMS
 
 
 @dataclass
@@ -18,6 +19,7 @@ class CurriculumConfig:
 
     scale(k) = final_scale + (1 - final_scale) * (1 - sigmoid((k - c) / w)) with
     c = centre_fraction * iterations and w = width_fraction * iterations (k: iteration).
+    The gait terms named in `released` decay to 0 instead of final_scale.
     """
 
     centre_fraction: float = 0.2  # decay centre as a fraction of the run (paper: 2k of 10k)
@@ -26,12 +28,26 @@ class CurriculumConfig:
     # gait clock still asks for steps, so a strict epsilon softens its touchdowns instead of halving its
     # cadence or standing (docs/training.md, "Cost gradient per speed").
     final_scale: float = 0.25
+    # Gait terms that decay to 0 all the same. The swing-height profile asks every step to lift
+    # the foot to the commanded apex, which sets the touchdown speed a quiet epsilon must lower; the
+    # contact schedule (the steps themselves) and the footholds keep final_scale.
+    released: tuple[str, ...] = ("feet_clearance",)
 
     def __post_init__(self) -> None:
         for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0)):
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= 1.0):
                 raise ConfigError(f"curriculum.{name} = {value!r}: expected a number in [{lo}, 1.0]")
+        self.released = tuple(self.released)
+        gait = [name for name, term in TERMS.items() if term.gait]
+        for name in self.released:
+            if name not in gait:
+                raise ConfigError(f"curriculum.released: {name!r} is not a gait reward term (expected some of {gait})")
+
+    @staticmethod
+    def upgrade(data: dict) -> dict:
+        """Runs saved before `released` existed kept every gait term at final_scale."""
+        return {"released": [], **data}
 
 
 def gait_reward_scale(cfg: CurriculumConfig, iteration: int, iterations: int) -> float:
@@ -45,3 +61,11 @@ def gait_reward_scale(cfg: CurriculumConfig, iteration: int, iterations: int) ->
     z = (iteration - centre) / width
     decay = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
     return cfg.final_scale + (1.0 - cfg.final_scale) * decay
+
+
+def gait_term_scales(cfg: CurriculumConfig, iteration: int, iterations: int) -> dict[str, float]:
+    """The multiplier of each gait reward term at `iteration`: `gait_reward_scale`, and for the
+    `released` terms the same decay ending at 0."""
+    kept = gait_reward_scale(cfg, iteration, iterations)
+    decay = (kept - cfg.final_scale) / (1.0 - cfg.final_scale) if cfg.final_scale < 1.0 else 1.0
+    return {name: decay if name in cfg.released else kept for name, term in TERMS.items() if term.gait}

@@ -71,7 +71,7 @@ class Go2Env:
         self.joint_lo, self.joint_hi = mid - half, mid + half
         self.torque_limit = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES])
         self.reward_names = tuple(cfg.rewards.scales())
-        self.gait_scale = 1.0
+        self.gait_scales: dict[str, float] = {}
         self._fixed_command: np.ndarray | None = None
         self._noise = ({k: getattr(cfg.observation, k) for k in ("projected_gravity", "base_ang_vel", "joint_pos",
                                                                    "joint_vel")} if cfg.observation.noise else None)
@@ -109,11 +109,14 @@ class Go2Env:
         self._reset_envs(np.arange(self.num_envs))
         return self._observe(self.engine.state())
 
-    def set_gait_reward_scale(self, scale: float) -> None:
-        """Curriculum: multiply the gait reward terms by `scale` in [0, 1]."""
-        if not 0.0 <= scale <= 1.0:
-            raise ValueError(f"gait reward scale must lie in [0, 1], got {scale}")
-        self.gait_scale = float(scale)
+    def set_gait_reward_scales(self, scales: dict[str, float]) -> None:
+        """Curriculum: multiply each named gait reward term by its scale in [0, 1]."""
+        for name, scale in scales.items():
+            if not (name in rewards.TERMS and rewards.TERMS[name].gait):
+                raise ValueError(f"gait reward scale for {name!r}: not a gait reward term")
+            if not 0.0 <= scale <= 1.0:
+                raise ValueError(f"gait reward scale of {name} must lie in [0, 1], got {scale}")
+        self.gait_scales = {name: float(scale) for name, scale in scales.items()}
 
     def fix_commands(self, vx, vy=0.0, yaw_rate=0.0) -> None:
         """Hold the environments at these velocity commands (evaluation), no resampling; each
@@ -232,7 +235,7 @@ class Go2Env:
         )
         self.last_joint_vel = st.joint_vel
         values = rewards.term_values(cfg.rewards, inputs, self.reward_names)
-        return rewards.combine(cfg.rewards, values, self.dt, self.gait_scale)
+        return rewards.combine(cfg.rewards, values, self.dt, self.gait_scales)
 
     def _interval_events(self) -> None:
         """Timed events after the step: command resampling (unless commands are fixed), pushes (randomization)."""

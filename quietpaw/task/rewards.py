@@ -242,14 +242,15 @@ def term_values(cfg: RewardConfig, x: RewardInputs, names) -> dict[str, np.ndarr
     return {name: TERMS[name].fn(cfg, x) for name in names}
 
 
-def combine(cfg: RewardConfig, values: dict[str, np.ndarray], dt: float, gait_scale: float):
-    """r = r_pos * exp(r_neg / sigma_neg) and the scaled terms (for logging)."""
+def combine(cfg: RewardConfig, values: dict[str, np.ndarray], dt: float, gait_scales: dict[str, float]):
+    """r = r_pos * exp(r_neg / sigma_neg) and the scaled terms (for logging); each gait term is also
+    multiplied by its curriculum scale in `gait_scales` (1 where it has none)."""
     scales = cfg.scales()
     pos = 0.0
     neg = 0.0
     scaled = {}
     for name, v in values.items():
-        s = scales[name] * dt * (gait_scale if TERMS[name].gait else 1.0)
+        s = scales[name] * dt * (gait_scales.get(name, 1.0) if TERMS[name].gait else 1.0)
         scaled[name] = s * v
         if s > 0:
             pos = pos + scaled[name]
