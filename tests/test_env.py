@@ -234,3 +234,36 @@ def test_kinematics_of_a_tilted_moving_trunk():
     feet = np.array([[[1.0, 2.5, 0.0], [2.0, 2.0, 0.0], [1.0, 2.0, 0.0], [1.0, 1.0, 0.0]]])
     np.testing.assert_allclose(feet_in_yaw_frame(st, feet), [[[0.5, 0.0], [0.0, -1.0], [0.0, 0.0], [-1.0, 0.0]]],
                                atol=1e-12)
+
+
+def test_standing_under_a_walking_command_ends_the_episode_as_a_stall_after_stall_s():
+    """Zero actions hold the default pose: the robot stands. Under 1 m/s it stalls after stall_s
+    (a terminal, not a time-out, so the trainer gives it the fall cost); under 0.1 m/s, below
+    stall_min_speed, it never does; the evaluation config has no stalls."""
+    cfg = EnvConfig(stall_s=1.0)
+    cfg.randomization.enabled = False
+    cfg.observation.noise = False
+    env = Go2Env(cfg, 2, seed=0, num_threads=1)
+    env.reset()
+    env.fix_commands(np.array([1.0, 0.1]))
+    steps = round(1.0 / env.dt)
+    for k in range(steps - 1):
+        s = env.step(torch.zeros(2, 12))
+        assert not s.done.any(), f"ended at step {k + 1}, before stall_s"
+    s = env.step(torch.zeros(2, 12))
+    assert s.done.tolist() == [True, False] and not s.time_out.any() and not s.info["fell"].any()
+    assert s.info["episode"]["stall"] == 1.0 and s.info["episode"]["fall"] == 0.0
+    assert cfg.evaluation().stall_s == 0.0
+    still = Go2Env(cfg.evaluation(), 1, seed=0, num_threads=1)
+    still.reset()
+    still.fix_commands(1.0)
+    assert not any(bool(still.step(torch.zeros(1, 12)).done[0]) for _ in range(3 * steps))
+    with pytest.raises(ConfigError, match="stall_fraction"):
+        EnvConfig(stall_fraction=0.0)
+
+
+def test_configs_saved_before_stalls_load_without_them():
+    from quietpaw.config import from_dict, to_dict
+
+    saved = {k: v for k, v in to_dict(EnvConfig()).items() if k != "stall_s"}
+    assert from_dict(EnvConfig, saved).stall_s == 0.0 and EnvConfig().stall_s > 0

@@ -8,6 +8,8 @@ says what a deployed policy must be driven with (`joint_action_scale`, `command_
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +36,13 @@ class EnvConfig:
     init_height: trunk height above ground at reset (m). At the default pose the feet
         touch the ground with the trunk at 0.32 m, so the robot drops about 2 cm onto them.
     max_tilt: episode ends when the trunk's up axis leans more than this from vertical (rad).
+    stall_s, stall_fraction, stall_min_speed: a stall ends the episode like a fall (training
+        only: `evaluation()` switches it off, so evaluation sees a standing policy as it is). An
+        environment stalls when, under a velocity command of at least stall_min_speed (m/s),
+        the trunk's speed along the command (smoothed over 0.5 s) stays below stall_fraction
+        of the command for stall_s (s). Standing is silent, so a strict epsilon would learn
+        it; ended with the fall cost (`PPOConfig.fall_cost`) it is the loudest choice instead,
+        and the harder the multiplier presses, the more it costs. stall_s 0 switches it off.
     """
 
     terrain: str = "flat"
@@ -44,6 +53,9 @@ class EnvConfig:
     kappa: float = 0.07
     init_height: float = 0.34
     max_tilt: float = 1.0
+    stall_s: float = 2.0
+    stall_fraction: float = 0.5
+    stall_min_speed: float = 0.3
     sim: SimConfig = field(default_factory=SimConfig)
     rough: TerrainConfig = field(default_factory=TerrainConfig)
     commands: CommandConfig = field(default_factory=CommandConfig)
@@ -56,6 +68,12 @@ class EnvConfig:
         check_kind(self.terrain)
         if self.episode_length_s <= 0:
             raise ConfigError(f"episode_length_s must be > 0 s, got {self.episode_length_s}")
+        if not (math.isfinite(self.stall_s) and self.stall_s >= 0):
+            raise ConfigError(f"stall_s = {self.stall_s!r}: expected a time >= 0 s (0: no stall ends)")
+        if not (math.isfinite(self.stall_fraction) and 0 < self.stall_fraction <= 1):
+            raise ConfigError(f"stall_fraction = {self.stall_fraction!r}: expected a number in (0, 1]")
+        if not (math.isfinite(self.stall_min_speed) and self.stall_min_speed > 0):
+            raise ConfigError(f"stall_min_speed = {self.stall_min_speed!r}: expected a speed > 0 m/s")
         if self.action_scale <= 0 or self.clip_actions <= 0:
             raise ConfigError(f"action_scale and clip_actions must be > 0, got {self.action_scale}, {self.clip_actions}")
 
@@ -84,4 +102,10 @@ class EnvConfig:
         cfg = copy.deepcopy(self)
         cfg.randomization.enabled = False
         cfg.observation.noise = False
+        cfg.stall_s = 0.0
         return cfg
+
+    @staticmethod
+    def upgrade(data: dict) -> dict:
+        """Runs saved before stalls ended episodes were trained without them."""
+        return {"stall_s": 0.0, **data}

@@ -26,6 +26,7 @@ from quietpaw.task.kinematics import Kinematics, feet_in_yaw_frame
 
 _THIGHS = np.array([i for i, b in enumerate(go2.TOUCH_BODIES) if b == "base" or b.endswith("thigh")])
 _HIPS = np.array([i for i, b in enumerate(go2.TOUCH_BODIES) if b.endswith("hip")])
+STALL_SMOOTHING_S = 0.5  # time constant (s) of the trunk speed the stall test reads
 
 
 @dataclass
@@ -87,6 +88,8 @@ class Go2Env:
         self.prev_foot_vel = np.zeros((N, 4, 3))
         self.foot_force = np.zeros((N, 4))
         self.episode_steps = np.zeros(N, dtype=np.int64)
+        self.stall_speed = np.zeros(N)  # smoothed trunk speed along the velocity command (m/s)
+        self.stall_time = np.zeros(N)  # how long it has stayed below the stall threshold (s)
         self.command_timer = np.zeros(N)
         self.push_timer = np.zeros(N)
         self.friction = np.full(N, engine.nominal_friction)
@@ -147,15 +150,17 @@ class Go2Env:
         # -- terminations and episode statistics --------------------------------------
         self.episode_steps += 1
         fell = sub.body_touch[:, _THIGHS].any(1) | (kin.gravity_b[:, 2] > -np.cos(cfg.max_tilt))
+        stalled = self._stalled(kin) & ~fell
         time_out = self.episode_steps >= self.max_episode_steps
-        done = fell | time_out | diverged
+        done = fell | stalled | time_out | diverged
         self.episodes.add(cost, reward, tracking, scaled)
         info = {"tracking_error": torch.from_numpy(tracking.astype(np.float32)),
                 "diverged": int(diverged.sum()), "nan_actions": nan_actions, "episode": {}}
         episode_mean_cost = np.full(self.num_envs, np.nan)  # mean c_t of the episodes that ended
         ids = np.flatnonzero(done)
         if ids.size:
-            info["episode"], episode_mean_cost[ids] = self.episodes.end(ids, self.episode_steps[ids], fell[ids])
+            info["episode"], episode_mean_cost[ids] = self.episodes.end(ids, self.episode_steps[ids], fell[ids],
+                                                                        stalled[ids])
             self.diverged_total += int(diverged.sum())
             self._reset_envs(ids)
         # c_hat, the normalized episode cost epsilon is compared with, and the mean c_t it comes from
@@ -167,7 +172,7 @@ class Go2Env:
         obs, critic_obs = self._observe(self.engine.state()) if ids.size else self._observe(st, kin)
         return StepResult(obs, critic_obs, torch.from_numpy(reward.astype(np.float32)),
                           torch.from_numpy(cost.astype(np.float32)), torch.from_numpy(done),
-                          torch.from_numpy(time_out & ~fell & ~diverged), info)
+                          torch.from_numpy(time_out & ~fell & ~stalled & ~diverged), info)
 
     def state_dict(self) -> dict:
         """What a resumed training run needs besides the networks: the command curriculum's progress."""
@@ -191,6 +196,20 @@ class Go2Env:
         finite = np.isfinite(a)
         clip = self.cfg.clip_actions
         return np.clip(np.where(finite, a, 0.0), -clip, clip), int((~finite).any(axis=1).sum())
+
+    def _stalled(self, kin: Kinematics) -> np.ndarray:
+        """(N,) bool: the environments whose trunk has stayed below `stall_fraction` of a velocity
+        command of at least `stall_min_speed` for `stall_s` (EnvConfig); none when stall_s is 0."""
+        cfg = self.cfg
+        if cfg.stall_s <= 0:
+            return np.zeros(self.num_envs, dtype=bool)
+        cmd = self.commands[:, C.VX:C.VY + 1]
+        speed = np.linalg.norm(cmd, axis=1)
+        along = np.nan_to_num((cmd * kin.lin_vel_b[:, :2]).sum(1) / np.maximum(speed, 1e-9))
+        self.stall_speed += min(self.dt / STALL_SMOOTHING_S, 1.0) * (along - self.stall_speed)
+        slow = (speed >= cfg.stall_min_speed) & (self.stall_speed < cfg.stall_fraction * speed)
+        self.stall_time = np.where(slow, self.stall_time + self.dt, 0.0)
+        return self.stall_time >= cfg.stall_s - 1e-9
 
     def _simulate(self, targets: np.ndarray) -> tuple[Substeps, State]:
         """Step the physics with joint targets (N, 12); the substeps and the state after them, with the
@@ -296,6 +315,8 @@ class Go2Env:
             arr[ids] = 0.0
         self.prev_contact[ids] = False
         self.episode_steps[ids] = 0
+        self.stall_speed[ids] = 0.0
+        self.stall_time[ids] = 0.0
         self.episodes.clear(ids)
         self.clock[ids] = 0.0
         if self._fixed_command is None:

@@ -32,17 +32,20 @@ class EpisodeStatistics:
         for n, v in self.terms.items():
             v += scaled[n]
 
-    def end(self, ids: np.ndarray, steps: np.ndarray, fell: np.ndarray) -> tuple[dict[str, float], np.ndarray]:
-        """The episodes of environments `ids` ended after `steps` policy steps (`fell`: by a fall):
-        their means (cost c_hat, return, tracking error, length, fall rate, each reward term per
-        second, the curriculum's vx bound) and each one's mean c_t. Call `clear(ids)` afterwards."""
+    def end(self, ids: np.ndarray, steps: np.ndarray, fell: np.ndarray,
+            stalled: np.ndarray) -> tuple[dict[str, float], np.ndarray]:
+        """The episodes of environments `ids` ended after `steps` policy steps (`fell`: by a fall,
+        `stalled`: by a stall): their means (cost c_hat, return, tracking error, length, fall and
+        stall rates, each reward term per second, the curriculum's vx bound) and each one's mean
+        c_t. Call `clear(ids)` afterwards."""
         cfg, dt = self.cfg, self.cfg.policy_dt
         mean_cost = self.cost[ids] / steps
         ep = {"cost": float(cfg.cost.normalized(mean_cost).mean()),
               "return": float(self.reward[ids].mean()),
               "tracking_error": float((self.tracking[ids] / steps).mean()),
               "length_s": float((steps * dt).mean()),
-              "fall": float(fell.mean())}
+              "fall": float(fell.mean()),
+              "stall": float(stalled.mean())}
         for n, v in self.terms.items():
             ep[f"rew/{n}"] = float((v[ids] / (steps * dt)).mean())
         if "tracking_lin_vel" in self.terms:  # command curriculum: mean kernel in [0, 1]
