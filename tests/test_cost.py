@@ -286,3 +286,23 @@ def test_the_level_slope_is_the_derivative_of_the_level_down_to_the_zero_of_c_ha
     floor = cfg.threshold(0.0)  # c_hat is 0 below it, whatever epsilon: the slope stops growing there
     assert cfg.level_slope(0.0) == cfg.level_slope(floor / 10) == cfg.level_slope(floor)
     np.testing.assert_array_equal(cost_mod.CostConfig(form="monotone").level_slope(j), np.ones(4))
+
+
+def test_the_energy_splits_into_its_impact_force_and_slide_terms():
+    """A touchdown at 1 m/s, then 0.1 s of sliding at 0.5 m/s with 50 N above the stance share:
+    each term sees only its own event and the terms add up to the energy."""
+    steps = 1 + round(0.1 / DT)
+    contact = np.zeros((steps + 1, 4), bool)
+    contact[1:, 0] = True
+    vel = np.zeros((steps + 1, 4, 3))
+    vel[0, 0] = [0.0, 0.0, -1.0]
+    vel[2:, 0] = [0.5, 0.0, 0.0]
+    force = np.zeros((steps + 1, 4))
+    force[2:, 0] = MASS * cost_mod.GRAVITY / 2 + 50.0
+    ev, c = scripted(contact, vel, force)
+    terms = {k: float(v.sum()) for k, v in cost_mod.substep_energy_terms(CFG, ev, c, DT).items()}
+    assert terms["impact"] == pytest.approx(CFG.l2 * 1.0 / CFG.sigma_vel)
+    held = (steps - 1) * DT
+    assert terms["force"] == pytest.approx(CFG.l1 * held / CFG.force_time_s)
+    assert terms["slide"] == pytest.approx(CFG.l3 * (0.25 / CFG.sigma_vel) * held / CFG.slide_time_s)
+    assert sum(terms.values()) == pytest.approx(energy(ev, c))

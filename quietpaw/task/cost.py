@@ -199,12 +199,17 @@ def foot_events(contact: np.ndarray, foot_vel: np.ndarray, normal_force: np.ndar
     )
 
 
+def substep_energy_terms(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+    """The three terms of e_ik (acoustic form), each (N, S, 4): "impact", "force", "slide"."""
+    return {"impact": cfg.l2 * np.square(ev.normal_speed) / cfg.sigma_vel,
+            "force": cfg.l1 * np.square(ev.force_excess / cfg.sigma_force) * (dt / cfg.force_time_s),
+            "slide": cfg.l3 * (np.square(ev.slide_speed) / cfg.sigma_vel) * (dt / cfg.slide_time_s) * contact}
+
+
 def substep_energy(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, dt: float) -> np.ndarray:
     """e_ik of the acoustic form, (N, S, 4); see the module docstring."""
-    impact = cfg.l2 * np.square(ev.normal_speed) / cfg.sigma_vel
-    force = cfg.l1 * np.square(ev.force_excess / cfg.sigma_force) * (dt / cfg.force_time_s)
-    slide = cfg.l3 * (np.square(ev.slide_speed) / cfg.sigma_vel) * (dt / cfg.slide_time_s) * contact
-    return impact + force + slide
+    terms = substep_energy_terms(cfg, ev, contact, dt)
+    return terms["impact"] + terms["force"] + terms["slide"]
 
 
 def substep_cost(cfg: CostConfig, force: np.ndarray, contact: np.ndarray, v_impact: np.ndarray) -> np.ndarray:
