@@ -105,7 +105,7 @@ class LagrangeConfig:
     d_ema_alpha: float = 0.9  # EMA weight of the past for the D term's J
     cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
     lambda_init: float = 0.0  # initial multiplier (starts the integral term)
-    lambda_max: float = 2.0  # multiplier cap (standardized advantages: the reward keeps 1/3); caps the integral
+    lambda_max: float = 3.0  # multiplier cap (standardized advantages: the reward keeps 1/4); caps the integral
     # Cost advantages in the constraint's own units: env i's A_c times d level / dJ at its smoothed J_i
     # (the chain rule through c_hat's dB level; 1/J_i for the acoustic cost), so a quiet slow gait's
     # constraint pushes as hard as a loud fast one's (`quietpaw.learn.ppo_lagrangian`, "Scales").

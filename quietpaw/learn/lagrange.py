@@ -27,7 +27,7 @@ time constant of ~10 iterations, 4.8 s of walking, 10-20 gait cycles). At the fi
 update every EMA starts at its first sample, so no term starts from an artificial zero.
 
 Why these gains (`LagrangeConfig` defaults: K_p 1.0, K_i 0.05, K_d 0.5, delay 10,
-a_P = a_D = 0.9, lambda_max 2). The reference implementation's K_p 0.1, K_i 0.01,
+a_P = a_D = 0.9, lambda_max 3). The reference implementation's K_p 0.1, K_i 0.01,
 K_d 0.01 are for episode-summed costs with budgets around 25, updated once per epoch
 of ~20 episodes. Here delta is a normalized level (|delta| <= 1, typically 0.05-0.5,
 i.e. 1-10 dB at dL 20), about 100x smaller, and an iteration is ~20x shorter than such an epoch. With K_i 0.05 a
@@ -36,16 +36,19 @@ constant violation of 0.2 adds 0.01 per iteration, i.e. lambda 1 after ~100 iter
 of Jhat (its random walk in I stays ~10x below its drift). K_p 1.0 gives an immediate
 response of the size of the violation; K_d 0.5 damps overshoot when J climbs quickly.
 The EMAs stay at 0.9 (not the reference 0.95) because J is already smoothed: more lag
-in the loop would make the controller oscillate. lambda_max 2: eq. (8) weighs the
+in the loop would make the controller oscillate. lambda_max 3: eq. (8) weighs the
 standardized A_r by 1/(1+lambda) and the standardized A_c by lambda/(1+lambda)
-(`quietpaw.learn.ppo_lagrangian`), so at 2 the reward keeps 1/3 of the weight. The
+(`quietpaw.learn.ppo_lagrangian`), so at 3 the reward keeps 1/4 of the weight. The
 cap is what bounds how much tracking the lowest-eps environments give up when their
 level is out of reach while walking, and on the acoustic cost (standing is silent) it
 decides whether they walk at all: in a run capped at 5 with the gait rewards decayed to 0,
 the deterministic policy stood still at 1 m/s wherever its multiplier had passed ~2
 (epsilon <= 0.25 at iteration 400) and walked, quieter, below it (docs/training.md,
 "Advantage scales"). With a quarter of the gait rewards kept (`CurriculumConfig.final_scale`)
-the run capped at 2 walked at every epsilon and checkpoint measured.
+the run capped at 2 walked at every epsilon and checkpoint measured; capped at 3 it stood
+again, until a walking command the trunk does not follow ended the episode as a stall, with
+the fall cost (`EnvConfig.stall_s`): with stalls, the cap of 3 walks at every epsilon and its
+knob is wider than the cap of 2's (docs/benchmarks.md).
 """
 
 from __future__ import annotations

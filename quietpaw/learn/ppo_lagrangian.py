@@ -11,7 +11,7 @@ Loss minimized: -L_actor + value_coef (L_r + L_c) - entropy_coef H[pi].
 
 Scales. A_r and A_c are each standardized over the whole batch (zero mean, unit std)
 before eq. (8), so lambda weighs the two objectives in the same units whatever the cost's
-scale: lambda 1 means equal weight, lambda_max 2 leaves the reward 1/3. Normalizing only
+scale: lambda 1 means equal weight, lambda_max 3 leaves the reward 1/4. Normalizing only
 the combined advantage (as before the acoustic cost) let the cost's raw scale set the
 trade-off: on the acoustic cost the per-step cost is ~6x the per-step reward and its
 advantages larger still, so a multiplier of 1.1 already made standing still the best
