@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 
 import numpy as np
 import torch
 
-from quietpaw.cli import one_line
+from quietpaw.cli import run_script
 from quietpaw.config import from_dict
 from quietpaw.learn.checkpoint import load_checkpoint
 from quietpaw.learn.config import TrainConfig
@@ -70,8 +69,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except (ValueError, OSError) as exc:  # bad input: one line, as the quietpaw commands print it
-        print(f"cost_gradient.py: error: {one_line(exc)}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, "cost_gradient.py")

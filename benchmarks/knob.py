@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from collections import defaultdict
 from pathlib import Path
 
-from quietpaw.cli import one_line
+from quietpaw.cli import run_script
 from quietpaw.config import save_json
 from quietpaw.deploy.contract import load_exported
 from quietpaw.deploy.sim2sim import transfer_table
@@ -122,8 +121,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except (ValueError, OSError) as exc:  # bad input: one line, as the quietpaw commands print it
-        print(f"knob.py: error: {one_line(exc)}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, "knob.py")

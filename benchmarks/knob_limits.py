@@ -16,13 +16,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from quietpaw.cli import one_line
+from quietpaw.cli import run_script
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.learn.policy import load_policy
 from quietpaw.task import cost as cost_mod
@@ -105,8 +104,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except (ValueError, OSError) as exc:  # bad input: one line, as the quietpaw commands print it
-        print(f"knob_limits.py: error: {one_line(exc)}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, "knob_limits.py")

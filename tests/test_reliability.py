@@ -141,3 +141,18 @@ def test_sim2sim_refuses_a_zero_physics_step_and_commands_beyond_training(capsys
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--physics-dt", "0"], "physics_dt = 0.0 s")
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx", "1e9"], "vx = 1000000000.0", "+-2.25")
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx-schedule", "0:1,1:9"], "vx = 9.0")
+
+
+def test_a_script_prints_bad_input_on_one_line_and_exits_2(capsys):
+    from quietpaw.cli import run_script
+
+    def bad():
+        raise ValueError("--speeds [5.0]:\n expected speeds in (0, 3] m/s")
+
+    with pytest.raises(SystemExit) as exit_info:
+        run_script(bad, "knob_limits.py")
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err == "knob_limits.py: error: --speeds [5.0]: expected speeds in (0, 3] m/s\n"
+    with pytest.raises(SystemExit) as exit_info:
+        run_script(lambda: 3, "knob.py")
+    assert exit_info.value.code == 3

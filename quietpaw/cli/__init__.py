@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import sys
+from collections.abc import Callable
 
 # Subcommand modules, in the order `quietpaw --help` lists them.
 COMMANDS = ("train", "sweep", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio",
@@ -67,6 +68,17 @@ def main(argv: list[str] | None = None) -> int:
 def one_line(exc: BaseException) -> str:
     """The exception's message on one line (OSError's own form names the errno and the path)."""
     return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def run_script(script_main: Callable[[], int | None], name: str) -> None:
+    """Exit with what a script's `script_main()` returns; bad input (ValueError, OSError) prints one
+    line, `NAME: error: ...`, and exits 2, as the quietpaw commands do (the benchmarks use it)."""
+    try:
+        code = script_main()
+    except (ValueError, OSError) as exc:
+        print(f"{name}: error: {one_line(exc)}", file=sys.stderr)
+        sys.exit(2)
+    sys.exit(int(code or 0))
 
 
 if __name__ == "__main__":
