@@ -50,22 +50,24 @@ class CurriculumConfig:
         return {"released": [], **data}
 
 
-def gait_reward_scale(cfg: CurriculumConfig, iteration: int, iterations: int) -> float:
-    """Multiplier in [final_scale, 1] of the gait reward terms at `iteration` of a run of `iterations`.
-
-    1 - sigmoid((k - c) / w), c = centre_fraction * iterations, w = width_fraction * iterations,
-    rescaled to end at `final_scale`; the centre moves with the run length (2k of the paper's 10k).
-    """
+def _decay(cfg: CurriculumConfig, iteration: int, iterations: int) -> float:
+    """1 - sigmoid((k - c) / w) at iteration k, c = centre_fraction * iterations, w = width_fraction *
+    iterations: 1 before the decay, 0 after it (the centre moves with the run length)."""
     centre = cfg.centre_fraction * iterations
     width = max(cfg.width_fraction * iterations, 1e-9)
     z = (iteration - centre) / width
-    decay = 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
-    return cfg.final_scale + (1.0 - cfg.final_scale) * decay
+    return 1.0 / (1.0 + math.exp(z)) if z < 700 else 0.0
+
+
+def gait_reward_scale(cfg: CurriculumConfig, iteration: int, iterations: int) -> float:
+    """Multiplier in [final_scale, 1] of the gait reward terms at `iteration` of a run of `iterations`
+    (2k of the paper's 10k for the decay centre): the decay rescaled to end at `final_scale`."""
+    return cfg.final_scale + (1.0 - cfg.final_scale) * _decay(cfg, iteration, iterations)
 
 
 def gait_term_scales(cfg: CurriculumConfig, iteration: int, iterations: int) -> dict[str, float]:
     """The multiplier of each gait reward term at `iteration`: `gait_reward_scale`, and for the
     `released` terms the same decay ending at 0."""
-    kept = gait_reward_scale(cfg, iteration, iterations)
-    decay = (kept - cfg.final_scale) / (1.0 - cfg.final_scale) if cfg.final_scale < 1.0 else 1.0
+    decay = _decay(cfg, iteration, iterations)
+    kept = cfg.final_scale + (1.0 - cfg.final_scale) * decay
     return {name: decay if name in cfg.released else kept for name, term in TERMS.items() if term.gait}
