@@ -71,16 +71,21 @@ def measured_steps(policy, vx: float, eps: np.ndarray, gait_scales: dict[str, fl
         env.close()
 
 
+def step_energy_terms(env: Go2Env) -> dict[str, np.ndarray]:
+    """The acoustic cost's three terms of the env's last policy step, summed over substeps and feet (N,)."""
+    ev = env.last_events  # slide_speed is 0 off contact, so "in contact" everywhere changes nothing
+    terms = cost_mod.substep_energy_terms(env.cfg.cost, ev, np.ones(ev.slide_speed.shape), env.cfg.sim.timestep_s)
+    return {name: value.sum(axis=(1, 2)) for name, value in terms.items()}
+
+
 def cost_terms(policy, vx: float) -> dict[float, dict[str, float]]:
     """Per epsilon: each term's mean energy per policy step in units of E_ref."""
     cfg = policy.config.env.evaluation()
     eps = np.repeat(EPSILONS, ENVS_PER_EPSILON)
     sums = {name: np.zeros(eps.size) for name in ("impact", "force", "slide")}
     for env in measured_steps(policy, vx, eps):
-        ev = env.last_events  # slide_speed is 0 off contact, so "in contact" everywhere changes nothing
-        terms = cost_mod.substep_energy_terms(cfg.cost, ev, np.ones(ev.slide_speed.shape), cfg.sim.timestep_s)
-        for name, value in terms.items():
-            sums[name] += value.sum(axis=(1, 2))
+        for name, value in step_energy_terms(env).items():
+            sums[name] += value
     scale = MEASURED_STEPS * cfg.cost.e_ref
     return {e: {name: float(v[eps == e].mean()) / scale for name, v in sums.items()} for e in EPSILONS}
 
@@ -92,17 +97,18 @@ def touchdown_profile(policy, vx: float = 1.0) -> dict[float, dict[str, np.ndarr
     in the touchdown's policy step (m/s), and the share of substeps a foot is in contact (duty
     factor). Flat ground only (z is the normal)."""
     eps = np.repeat(EPSILONS, ENVS_PER_EPSILON)
-    height, vz, vt, contact, trunk = [], [], [], [], []
+    height, vz, vt, contact, touchdown, trunk = [], [], [], [], [], []
     for env in measured_steps(policy, vx, eps):
         sub = env.last_substeps
         height.append(sub.foot_pos[..., 2])
         vz.append(sub.foot_vel[..., 2])
         vt.append(np.linalg.norm(sub.foot_vel[..., :2], axis=-1))
         contact.append(sub.contact)
+        touchdown.append(env.last_events.touchdown)
         trunk.append(np.repeat(env.last_state.base_lin_vel[:, None, 2], sub.contact.shape[1], axis=1))
-    height, vz, vt, contact, trunk = (np.concatenate(a, axis=1) for a in (height, vz, vt, contact, trunk))
-    before = np.concatenate([contact[:, :1], contact[:, :-1]], axis=1)
-    n, k, foot = np.nonzero(contact & ~before)
+    height, vz, vt, contact, touchdown, trunk = (np.concatenate(a, axis=1)
+                                                 for a in (height, vz, vt, contact, touchdown, trunk))
+    n, k, foot = np.nonzero(touchdown)
     keep = k >= APPROACH_SUBSTEPS
     n, k, foot = n[keep], k[keep], foot[keep]
     window = k[:, None] + np.arange(-APPROACH_SUBSTEPS, 1)
@@ -129,7 +135,7 @@ def reward_terms(policy, vx: float = 1.0) -> dict[float, dict[str, float]]:
         if i == 0:
             start, first_step = sums, env.episode_steps.copy()
     if np.any(env.episode_steps - first_step != MEASURED_STEPS - 1):
-        raise RuntimeError(f"{policy.method.name} policy: an episode ended during the reward measurement (a fall)")
+        raise ValueError(f"{policy.method.name} policy: an episode ended during the reward measurement (a fall)")
     seconds = (MEASURED_STEPS - 1) * cfg.env.policy_dt
     return {e: {n: float((v - start[n])[eps == e].mean()) / seconds for n, v in sums.items()} for e in EPSILONS}
 
@@ -147,8 +153,7 @@ def exploration(policy, vx: float = 1.0) -> dict[tuple[str, float], dict[str, fl
             ev = env.last_events
             count += ev.touchdown.sum(axis=(1, 2))
             speed += np.where(ev.touchdown, ev.normal_speed, 0.0).sum(axis=(1, 2))
-            impact += cost_mod.substep_energy_terms(cfg.cost, ev, np.ones(ev.slide_speed.shape),
-                                                    cfg.sim.timestep_s)["impact"].sum(axis=(1, 2))
+            impact += step_energy_terms(env)["impact"]
         for e in EPSILONS:
             m = eps == e
             out["sampled" if sampled else "mean", e] = {
