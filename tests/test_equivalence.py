@@ -3,6 +3,9 @@
 tests/data/cncp_reference_metrics.csv holds the per-iteration metrics of 20 iterations of
 `cncp` (16 envs, seed 0, one thread each) written by this file's `training_metrics` under the
 code before the refactor. Timing columns are left out; columns added since are not compared.
+The same code on another CPU (AVX2 against AVX-512 kernels) drifts by up to 4e-5 relative over
+the 20 iterations, so values are compared to 2e-4; a change of results moves them by far more
+(the sliding weight 0.5 -> 0.1 moved the first iteration's cost by 12 %).
 Regenerate (only for an intended change of results): python tests/test_equivalence.py
 """
 
@@ -18,6 +21,7 @@ from quietpaw.learn.trainer import Trainer
 from quietpaw.task.env import Go2Env
 
 REFERENCE = Path(__file__).parent / "data" / "cncp_reference_metrics.csv"
+RELATIVE = 2e-4  # across CPUs, see the module docstring
 TIMING = ("collect_s", "update_s", "collect_fps", "update_fps", "fps")
 
 
@@ -47,7 +51,7 @@ def test_twenty_cncp_iterations_match_the_reference():
             if math.isnan(expected):
                 assert math.isnan(got[key]), f"iteration {k}: {key} = {got[key]}, reference NaN"
             else:
-                assert got[key] == pytest.approx(expected, rel=1e-5, abs=1e-7), f"iteration {k}: {key}"
+                assert got[key] == pytest.approx(expected, rel=RELATIVE, abs=1e-7), f"iteration {k}: {key}"
 
 
 if __name__ == "__main__":

@@ -11,9 +11,11 @@
     e_ik = l2 u_ik^2 / sv  +  l1 (D_ik / sF)^2 dt / T_F  +  l3 (w_ik^2 / sv) (dt / T_S) contact_ik
 
 with the paper's l1 = l2 = 0.5, sv = 0.5 m^2/s^2, sF = 50 N. T_F = 0.1 s: a 50 N excess held
-for 0.1 s costs as much as one touchdown at u^2 = sv. T_S = 0.1 s and l3 = 0.5: sliding at
-w^2 = sv for 0.1 s costs as much as that touchdown, so a shuffle costs more than a soft trot
-(measured in docs/environment.md). The step energy E_t = sum of e_ik over the policy step's
+for 0.1 s costs as much as one touchdown at u^2 = sv. T_S = 0.1 s and l3 = 0.1: sliding at
+w^2 = sv for 0.1 s costs a fifth of that touchdown, still about 7x what the simulated
+microphone hears of it on a hard floor, so a shuffle costs 11x a soft trot (docs/environment.md;
+at l3 = 0.5 sliding was half of the quiet end's cost and the cost's level moved half as far as
+the microphone, docs/benchmarks.md). The step energy E_t = sum of e_ik over the policy step's
 substeps and feet: additive, zero when standing still, never saturating.
 
 Normalization (SPEC Sec. 2): the episode's normalized cost is a level in dB below a loud
@@ -67,7 +69,7 @@ class CostConfig:
     form: str = "acoustic"
     l1: float = 0.5
     l2: float = 0.5
-    l3: float = 0.5
+    l3: float = 0.1
     sigma_force: float = 50.0
     sigma_vel: float = 0.5
     force_time_s: float = 0.1
