@@ -417,8 +417,10 @@ def _deploy(directory, domain, *options):
 
 
 def _robot(domain, report, *options):
+    # 100 Hz state: publishing 500 Python-serialized states a second kept a 2-core AMD EPYC under
+    # real time (0.7x alone), so the robot's clock lagged the bridge's; the watchdog allows 100 ms
     return _python("-m", "quietpaw.deploy.sim_robot", "--domain-id", str(domain), "--duration", "25",
-                   "--report", str(report), *options)
+                   "--state-every", "5", "--report", str(report), *options)
 
 
 def _finish(robot, bridge, timeout=25.0):

@@ -34,6 +34,7 @@ import json
 import math
 import os
 import queue
+import signal
 import sys
 import threading
 import time
@@ -490,6 +491,10 @@ def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool =
             background = mic.start()
             heard = "digital silence" if background is None else f"{background:.1f} dB(A)"
             print(f"{mic.source.source}: background {heard} over {mic.cfg.background_s:g} s", flush=True)
+        if threading.current_thread() is threading.main_thread():
+            # Ctrl-C must reach the control loop: a shell that starts a program in the background
+            # (nohup, `&` without job control) hands it SIGINT ignored, and Python keeps it so.
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         return _control(policy, controller, cfg, keyboard, mic)
     finally:
         if mic is not None:

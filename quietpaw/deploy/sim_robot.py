@@ -272,9 +272,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tip-after", type=float, help="shove the robot over this many s after the first accepted command")
     p.add_argument("--remote-ly", metavar="T:LY,...", help="left stick forward over time since the first command")
     p.add_argument("--report", help="write a JSON report here on exit")
+    p.add_argument("--state-every", type=int, default=1, metavar="N",
+                   help="publish rt/lowstate every N physics steps (default 1: 500 Hz, as the robot; a slow CPU that cannot serialize 500 states/s falls behind real time, use 5)")
     args = p.parse_args(argv)
+    if args.state_every < 1:
+        p.error(f"--state-every {args.state_every}: expected a whole number >= 1")
     cfg = SimRobotConfig(domain_id=args.domain_id, interface=args.interface, scene=args.scene,
-                         duration_s=args.duration, tip_after_s=args.tip_after,
+                         duration_s=args.duration, tip_after_s=args.tip_after, state_every=args.state_every,
                          remote_ly=parse_schedule(args.remote_ly, "--remote-ly") if args.remote_ly else ())
     report = SimGo2(cfg).run()
     if args.report:
