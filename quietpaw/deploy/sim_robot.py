@@ -273,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--remote-ly", metavar="T:LY,...", help="left stick forward over time since the first command")
     p.add_argument("--report", help="write a JSON report here on exit")
     p.add_argument("--state-every", type=int, default=1, metavar="N",
-                   help="publish rt/lowstate every N physics steps (default 1: 500 Hz, as the robot; a slow CPU that cannot serialize 500 states/s falls behind real time, use 5)")
+                   help="publish rt/lowstate every N physics steps (default 1: 500 Hz, as the robot; a CPU "
+                        "that cannot serialize 500 states/s falls behind real time: use 5)")
     args = p.parse_args(argv)
     if args.state_every < 1:
         p.error(f"--state-every {args.state_every}: expected a whole number >= 1")
