@@ -24,6 +24,7 @@ from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an expo
 
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
+from quietpaw.deploy import sim_robot  # noqa: E402
 from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -414,6 +415,15 @@ def _deploy(directory, domain, *options):
     return _python("-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "deploy", str(directory),
                    "--interface", "lo", "--domain-id", str(domain), "--no-keyboard", "--stand-down", "0.8",
                    "--ramp", "1.5", *options)
+
+
+@pytest.mark.parametrize("options, named", [(["--state-every", "0"], "state_every = 0"),
+                                            (["--remote-ly", "3.5"], "--remote-ly: '3.5'")])
+def test_the_simulated_robot_refuses_bad_options_in_one_line(options, named, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        sim_robot.main(options)  # refused before any DDS entity exists
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and named in err[-1] and "Traceback" not in "".join(err)
 
 
 def _robot(domain, report, *options):

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from quietpaw.config import save_json
+from quietpaw.config import ConfigError, save_json
 from quietpaw.deploy import go2_msgs as msgs
 from quietpaw.deploy.contract import projected_gravity
 from quietpaw.deploy.safety import tilt
@@ -68,6 +68,10 @@ class SimRobotConfig:
     tip_s: float = 0.5
     remote_ly: Schedule = ()
     trace_every_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.state_every, int) and self.state_every >= 1):
+            raise ConfigError(f"state_every = {self.state_every!r}: expected a whole number >= 1")
 
 
 @dataclass
@@ -276,11 +280,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="publish rt/lowstate every N physics steps (default 1: 500 Hz, as the robot; a CPU "
                         "that cannot serialize 500 states/s falls behind real time: use 5)")
     args = p.parse_args(argv)
-    if args.state_every < 1:
-        p.error(f"--state-every {args.state_every}: expected a whole number >= 1")
-    cfg = SimRobotConfig(domain_id=args.domain_id, interface=args.interface, scene=args.scene,
-                         duration_s=args.duration, tip_after_s=args.tip_after, state_every=args.state_every,
-                         remote_ly=parse_schedule(args.remote_ly, "--remote-ly") if args.remote_ly else ())
+    try:
+        cfg = SimRobotConfig(domain_id=args.domain_id, interface=args.interface, scene=args.scene,
+                             duration_s=args.duration, tip_after_s=args.tip_after, state_every=args.state_every,
+                             remote_ly=parse_schedule(args.remote_ly, "--remote-ly") if args.remote_ly else ())
+    except ConfigError as exc:
+        p.error(str(exc))
     report = SimGo2(cfg).run()
     if args.report:
         save_json(args.report, report)
