@@ -59,6 +59,10 @@ CASES = {
     # foot 0 at mid-swing (phase 0.75 of a 0.5 stance) 2 cm up; the target is 10 cm swing + 2 cm
     "feet_clearance": (inputs(commands=command(swing_height=0.1), phases=[[0.75, 0, 0, 0]],
                               desired_contact=[[0.0, 1, 1, 1]], foot_height=[[0.02, 0, 0, 0]]), 0.1 ** 2),
+    # feet 0 and 1 at mid-swing: foot 0 1 cm up, 4 cm under the floor (3 cm lift + 2 cm); foot 1 above it,
+    # which costs nothing (one-sided)
+    "feet_swing_floor": (inputs(phases=[[0.75, 0.75, 0, 0]], desired_contact=[[0.0, 0, 1, 1]],
+                                foot_height=[[0.01, 0.08, 0, 0]]), 0.04 ** 2),
     # zero velocity command: the footholds are the nominal stance; foot 0 is 0.1 m ahead of its own
     "raibert_heuristic": (inputs(foot_pos_yaw=inputs().foot_pos_yaw + one_foot([0.1, 0.0], (1, 4, 2))), 0.01),
     "orientation": (inputs(gravity_b=[[0.6, 0.0, -0.8]]), 0.36),
@@ -103,7 +107,9 @@ def test_combine_multiplies_the_positive_part_by_the_exponential_of_the_negative
 
 
 def test_the_scales_are_the_table_and_zero_switches_a_term_off():
-    assert list(CFG.scales()) == list(TERMS)  # all on by default, in field order
+    on = RewardConfig(feet_swing_floor=-200.0)  # the one term off by default
+    assert list(CFG.scales()) == [name for name in TERMS if name != "feet_swing_floor"]
+    assert list(on.scales()) == list(TERMS)  # in field order
     assert "dof_acc" not in RewardConfig(dof_acc=0.0).scales()
     assert "sigma_neg" not in CFG.scales()
 

@@ -45,7 +45,8 @@ def metrics_rows(run_dir) -> list[list[str]]:
         return list(csv.reader(f))[1:]
 
 
-def wait_for_rows(run_dir, rows: int, alive=lambda: True, timeout=180.0) -> None:
+def wait_for_rows(run_dir, rows: int, alive=lambda: True, timeout=600.0) -> None:
+    # a deadline, not a wait: a Ray worker's start and two tiny iterations took over 180 s beside a training run
     deadline = time.monotonic() + timeout
     while len(metrics_rows(run_dir)) < rows:
         assert alive() and time.monotonic() < deadline, f"{run_dir} never reached {rows} rows of metrics.csv"

@@ -34,7 +34,8 @@ class RewardConfig:
     """Scales (per second; multiplied by dt) and shaping constants.
 
     Positive scales reward, negative scales penalize. A scale of 0 switches a term off
-    (it is then not computed). The other fields are shaping constants: sigma_* are kernel
+    (it is then not computed); feet_swing_floor is off by default (docs/benchmarks.md, "A swing
+    floor"). The other fields are shaping constants: sigma_* are kernel
     widths; nominal stance sizes in m.
     """
 
@@ -43,6 +44,7 @@ class RewardConfig:
     tracking_contacts_shaped_force: float = _scale(-4.0)
     tracking_contacts_shaped_vel: float = _scale(-4.0)
     feet_clearance: float = _scale(-30.0)
+    feet_swing_floor: float = _scale(0.0)
     raibert_heuristic: float = _scale(-10.0)
     orientation: float = _scale(-5.0)
     base_height: float = _scale(-10.0)
@@ -65,6 +67,7 @@ class RewardConfig:
     stance_width: float = 0.28  # m, between left and right feet
     stance_length: float = 0.39  # m, between front and rear feet
     soft_joint_limit: float = 0.9  # fraction of the joint range before dof_pos_limits bites
+    swing_floor_m: float = 0.03  # m, the least foot lift at mid-swing that feet_swing_floor asks for
 
     def __post_init__(self) -> None:
         declared = [f.name for f in dataclasses.fields(self) if f.metadata.get("scale")]
@@ -139,6 +142,15 @@ def feet_clearance(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
     cmd = x.commands
     target = cmd[:, C.SWING, None] * swing_progress(x.phases, cmd[:, C.DURATION]) + 0.02
     return (np.square(target - x.foot_height) * (1 - x.desired_contact)).sum(1)
+
+
+def feet_swing_floor(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
+    """Squared shortfall of swing feet below a lift of swing_floor_m at mid-swing, falling to 0 at
+    lift-off and touchdown (heights of the foot centre, 2 cm above ground in stance, as in
+    feet_clearance). One-sided: a foot may lift higher and slow down before it lands, but may
+    not skim the ground (a grazing swing lands with its full forward speed and slides)."""
+    floor = cfg.swing_floor_m * swing_progress(x.phases, x.commands[:, C.DURATION]) + 0.02
+    return (np.square(np.maximum(floor - x.foot_height, 0.0)) * (1 - x.desired_contact)).sum(1)
 
 
 def raibert_heuristic(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
@@ -221,6 +233,7 @@ TERMS: dict[str, RewardTerm] = {
     "tracking_contacts_shaped_force": RewardTerm(tracking_contacts_shaped_force, gait=True),
     "tracking_contacts_shaped_vel": RewardTerm(tracking_contacts_shaped_vel, gait=True),
     "feet_clearance": RewardTerm(feet_clearance, gait=True),
+    "feet_swing_floor": RewardTerm(feet_swing_floor),
     "raibert_heuristic": RewardTerm(raibert_heuristic, gait=True),
     "orientation": RewardTerm(orientation),
     "base_height": RewardTerm(base_height),
