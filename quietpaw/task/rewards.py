@@ -24,6 +24,9 @@ from quietpaw.task import commands as C
 from quietpaw.task.gait import swing_progress
 
 
+STANCE_FOOT_HEIGHT = 0.02  # m, the foot centre's height above the ground in contact (Go2 foot radius 0.022)
+
+
 def _scale(default: float):
     """A reward scale field (per second; its name is a key of `TERMS`)."""
     return field(default=default, metadata={"scale": True})
@@ -140,16 +143,16 @@ def tracking_contacts_shaped_vel(cfg: RewardConfig, x: RewardInputs) -> np.ndarr
 def feet_clearance(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
     """Squared error of swing feet from the commanded swing-height profile (2 cm above ground at its ends)."""
     cmd = x.commands
-    target = cmd[:, C.SWING, None] * swing_progress(x.phases, cmd[:, C.DURATION]) + 0.02
+    target = cmd[:, C.SWING, None] * swing_progress(x.phases, cmd[:, C.DURATION]) + STANCE_FOOT_HEIGHT
     return (np.square(target - x.foot_height) * (1 - x.desired_contact)).sum(1)
 
 
 def feet_swing_floor(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
     """Squared shortfall of swing feet below a lift of swing_floor_m at mid-swing, falling to 0 at
-    lift-off and touchdown (heights of the foot centre, 2 cm above ground in stance, as in
-    feet_clearance). One-sided: a foot may lift higher and slow down before it lands, but may
-    not skim the ground (a grazing swing lands with its full forward speed and slides)."""
-    floor = cfg.swing_floor_m * swing_progress(x.phases, x.commands[:, C.DURATION]) + 0.02
+    lift-off and touchdown (lift above STANCE_FOOT_HEIGHT, as in feet_clearance). One-sided: a foot
+    may lift higher and slow down before it lands, but may not skim the ground (a grazing swing
+    lands with its full forward speed and slides)."""
+    floor = cfg.swing_floor_m * swing_progress(x.phases, x.commands[:, C.DURATION]) + STANCE_FOOT_HEIGHT
     return (np.square(np.maximum(floor - x.foot_height, 0.0)) * (1 - x.desired_contact)).sum(1)
 
 
