@@ -26,6 +26,7 @@ msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
 from quietpaw.deploy import sim_robot  # noqa: E402
 from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
+from quietpaw.config import ConfigError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DOMAIN = 10 + (os.getpid() % 44) * 5  # this test run's DDS domains: DOMAIN .. DOMAIN + 4 (of 0..232)
@@ -424,6 +425,12 @@ def test_the_simulated_robot_refuses_bad_options_in_one_line(options, named, cap
         sim_robot.main(options)  # refused before any DDS entity exists
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_.value.code == 2 and named in err[-1] and "Traceback" not in "".join(err)
+
+
+@pytest.mark.parametrize("value", [0, True, 2.0])
+def test_the_simulated_robot_config_takes_only_a_whole_number_of_steps(value):
+    with pytest.raises(ConfigError, match="state_every"):
+        sim_robot.SimRobotConfig(state_every=value)  # True would pass as 1 to an isinstance(int) check
 
 
 def _robot(domain, report, *options):

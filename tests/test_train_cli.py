@@ -1,6 +1,9 @@
 """`quietpaw train` beyond its short flags: dotted config overrides, --config, loggers, clips during training."""
 
 import csv
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -65,6 +68,15 @@ def test_help_lists_every_field_with_its_type_and_the_presets_value(capsys, monk
         assert "--ppo.learning-rate FLOAT" in out and "initial Adam step size (default: 0.001)" in out
         assert "--env.cost.delta-l-db FLOAT" in out and "--env.randomization.no-enabled" in out
         assert f"hidden layer widths of the actor MLP (default: {actor})" in out
+
+
+def test_help_into_a_closed_pipe_ends_quietly_with_the_sigpipe_status():
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader has gone before the first line (`quietpaw train --help | head -0`)
+    proc = subprocess.run([sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())",
+                           "train", "--help"], stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == ""
 
 
 def test_an_override_changes_the_field_and_the_saved_config(first):

@@ -39,6 +39,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand (`run`); a reader of stdout that goes away (`quietpaw train --help | head`)
+    ends it quietly with the shell's SIGPIPE status, 141, instead of a traceback."""
+    try:
+        return run(argv)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit's own flush would fail again
+        return 141
+
+
+def run(argv: list[str] | None = None) -> int:
     """Run one subcommand. Bad input (ValueError, which ConfigError is) and file-system refusals (OSError:
     missing, read-only, a file where a folder belongs) print one line, `quietpaw CMD: error: ...`, and
     exit 2; anything else unexpected prints one line too, marked as such (QUIETPAW_DEBUG=1 re-raises it
@@ -54,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        raise
     except (ValueError, OSError, MemoryError) as exc:
         print(f"quietpaw {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2

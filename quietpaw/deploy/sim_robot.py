@@ -70,7 +70,7 @@ class SimRobotConfig:
     trace_every_s: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.state_every, int) and self.state_every >= 1):
+        if not (isinstance(self.state_every, int) and not isinstance(self.state_every, bool) and self.state_every >= 1):
             raise ConfigError(f"state_every = {self.state_every!r}: expected a whole number >= 1")
 
 

@@ -69,5 +69,5 @@ def gait_term_scales(cfg: CurriculumConfig, iteration: int, iterations: int) -> 
     """The multiplier of each gait reward term at `iteration`: `gait_reward_scale`, and for the
     `released` terms the same decay ending at 0."""
     decay = _decay(cfg, iteration, iterations)
-    kept = cfg.final_scale + (1.0 - cfg.final_scale) * decay
+    kept = gait_reward_scale(cfg, iteration, iterations)
     return {name: decay if name in cfg.released else kept for name, term in TERMS.items() if term.gait}
