@@ -2,8 +2,10 @@
 
 import csv
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -12,6 +14,7 @@ from quietpaw.cli.overrides import FLAGS, apply_overrides
 from quietpaw.cli.train import train_config
 from quietpaw.config import ConfigError, flatten, load_json, save_json, to_dict
 from quietpaw.demo.gl import unavailable_reason
+from quietpaw.learn.checkpoint import load_checkpoint
 from quietpaw.learn.config import make_train_config
 from quietpaw.learn.loggers import check_logger, wandb_mode
 
@@ -101,6 +104,30 @@ def test_the_resolved_config_is_printed_and_no_opengl_means_no_clips_said_once(t
     assert "lagrange.kp=0.25" in line and "env.rewards.sigma_neg=0.05" in line and "ppo.clip" not in line
     assert err.strip() == "no videos: no OpenGL backend: (as if)" and not (run_dir / "videos").exists()
     assert not list(run_dir.rglob("events.out.tfevents*")) and not (run_dir / "tensorboard").exists()  # --logger none
+
+
+@pytest.mark.parametrize("signum, ignored_at_start", [(signal.SIGTERM, False), (signal.SIGINT, True)])
+def test_a_signal_stops_the_run_after_checkpointing_the_iteration_in_progress(signum, ignored_at_start, tmp_path):
+    run_dir = tmp_path / "stopped"
+    argv = ["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, *TINY, "--iterations", "1000",
+            "--checkpoint-every", "1000", "--logger", "none"]
+    # a shell's background job starts with SIGINT ignored; training listens to it all the same
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())",
+                             *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if ignored_at_start
+                            else None)
+    deadline = time.monotonic() + 300
+    while not ((run_dir / "metrics.csv").exists() and len(rows(run_dir)) >= 2) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    try:
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()  # no-op once it has exited; ends it if the signal was not honoured
+    done = len(rows(run_dir))
+    assert proc.returncode == 128 + signum, err
+    assert f"stopped by {signal.Signals(signum).name} at iteration {done}" in err and "Traceback" not in err
+    assert 2 <= done < 1000 and load_checkpoint(run_dir / "last.pt")["iteration"] == done  # nothing done is lost
 
 
 def test_a_saved_config_reproduces_the_run(first, tmp_path):

@@ -61,9 +61,9 @@ def run(argv: list[str] | None = None) -> int:
         args.overrides = extra
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # TrainingStopped says where the run stopped and exits 128 + its signal
+        print(one_line(exc) if str(exc) else "interrupted", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
     except BrokenPipeError:
         raise
     except (ValueError, OSError, MemoryError) as exc:

@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     check_logger(args.logger)
     video = _video(args.video_every) if args.video_every is not None else None  # before mujoco is imported
 
-    from quietpaw.learn.runner import Runner
+    from quietpaw.learn.runner import Runner, StopSignals
     from quietpaw.learn.trainer import learner_device
     from quietpaw.sim.mujoco_batch import check_memory
 
@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
         check_memory(cfg.num_envs)  # before Runner.create, which --force lets delete the old run
         runner = Runner.create(cfg, run_dir, force=args.force)
     print(f"{run_dir}: {compact(runner.cfg)} (in full: {run_dir}/config.json)")
-    metrics = runner.learn(progress=not args.no_progress, logger=args.logger, video=video)
+    with StopSignals() as stop:  # SIGINT / SIGTERM: finish the iteration, checkpoint it, stop
+        metrics = runner.learn(progress=not args.no_progress, logger=args.logger, video=video, stop=stop)
     if metrics:
         print(f"{run_dir}: iteration {metrics['iteration']}, tracking error {metrics['tracking_error']:.3f} m/s, "
               f"cost per step {metrics['cost_per_step']:.3f}, {metrics['fps']:.0f} samples/s")

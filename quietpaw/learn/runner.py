@@ -21,6 +21,10 @@ state, the RNG state, the iteration count, the config and its probe score, so
 redone; their CSV rows and TensorBoard events are dropped). A run stopped before its first
 checkpoint is started over by `Runner.resume`, from its saved config.json. The simulator's own state
 is not checkpointed: a resumed run starts fresh episodes, seeded by (seed, iteration).
+
+Stopping (`StopSignals`, what `quietpaw train` listens with): the first SIGINT or SIGTERM lets the
+iteration in progress finish, checkpoints it and ends the run with `TrainingStopped`, so nothing done is
+lost; a second one stops at once, from the last checkpoint.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import io
 import math
 import os
 import shutil
+import signal
 import socket
 import sys
 import time
@@ -54,6 +59,40 @@ LOCK_FILE = ".lock"
 
 class RunDirectoryBusy(ConfigError):
     """Another process is writing the run directory."""
+
+
+class TrainingStopped(KeyboardInterrupt):
+    """The run stopped on a signal after checkpointing its last iteration; `exit_code` is the shell's 128 + signal."""
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.exit_code = 128 + signum
+
+
+class StopSignals:
+    """A context that turns the first SIGINT or SIGTERM into a request `Runner.learn` honours at the end of the
+    iteration in progress; a second signal raises KeyboardInterrupt at once. It listens to SIGINT even where
+    the process started with SIGINT ignored (a job a shell put in the background). Main thread only."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> StopSignals:
+        for signum in self.SIGNALS:
+            self._previous[signum] = signal.signal(signum, self._on_signal)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+    def _on_signal(self, signum: int, frame) -> None:
+        if self.received is not None:
+            raise KeyboardInterrupt
+        self.received = signum
 
 
 class RunLock:
@@ -230,10 +269,11 @@ class Runner:
             self.env = None
         self.lock.release()
 
-    def learn(self, progress: bool = True, logger: str = "tensorboard",
-              video: VideoConfig | None = None) -> dict[str, float]:
+    def learn(self, progress: bool = True, logger: str = "tensorboard", video: VideoConfig | None = None,
+              stop: StopSignals | None = None) -> dict[str, float]:
         """Train until cfg.iterations; returns the last iteration's metrics ({} if none ran). `logger`: where
-        the scalars go (`learn.loggers.LOGGERS`); `video`: clips every `video.every` iterations (needs OpenGL)."""
+        the scalars go (`learn.loggers.LOGGERS`); `video`: clips every `video.every` iterations (needs OpenGL);
+        `stop`: once it has received a signal, checkpoint the iteration just done and raise TrainingStopped."""
         from tqdm import tqdm
 
         cfg, start = self.cfg, self.start_iteration
@@ -266,8 +306,14 @@ class Runner:
                     self._log_clips(clips.finished(), sink)
                 bar.set_postfix(reward=f"{metrics['reward_per_step']:.3g}", cost=f"{metrics['cost_per_step']:.3f}",
                                 track=f"{metrics['tracking_error']:.3f}")
-                if done % cfg.checkpoint_interval == 0 or done == cfg.iterations:
+                stopping = stop is not None and stop.received is not None and done < cfg.iterations
+                if done % cfg.checkpoint_interval == 0 or done == cfg.iterations or stopping:
                     self._checkpoint(done, metrics["wall_s"], sink)
+                if stopping:
+                    bar.close()
+                    raise TrainingStopped(f"{self.run_dir}: stopped by {signal.Signals(stop.received).name} at "
+                                          f"iteration {done}, checkpointed in last.pt; `quietpaw train --resume "
+                                          f"--run-dir {self.run_dir}` continues", stop.received)
             bar.close()
             if clips is not None:
                 self._log_clips(clips.close(), sink)
