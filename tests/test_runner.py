@@ -141,6 +141,41 @@ def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
     assert iterations_in_csv(run_dir) == [1, 2]
 
 
+def test_a_run_fine_tuned_from_a_checkpoint_continues_its_state_under_its_own_config(trained, tmp_path, capsys):
+    """--init-from: the checkpoint's trainer state, iteration and metrics rows, the config changed on top,
+    best.pt anew; a fine-tuning run stopped before its first checkpoint starts from the source again."""
+    source, run_dir = trained[0] / "last.pt", tmp_path / "tuned"
+    ckpt = load_checkpoint(source)
+    args = ["train", "--init-from", str(source), "--run-dir", str(run_dir), "--no-progress", "--logger", "none"]
+    assert main([*args, "--iterations", "2"]) == 2
+    assert "iterations = 2: expected more than the iteration 2" in capsys.readouterr().err
+    assert main([*args, "--method", "conc", "--iterations", "3"]) == 2
+    assert "method = 'conc': expected 'cncp', the method of init_from" in capsys.readouterr().err
+    assert not (run_dir / "config.json").exists()
+
+    cfg = from_dict(TrainConfig, {**ckpt["config"], "iterations": 3, "init_from": str(source),
+                                  "lagrange": {**ckpt["config"]["lagrange"], "lambda_max": 6.0}})
+    runner = Runner.create(cfg, run_dir)
+    trainer = runner.setup()  # then a crash before the first checkpoint
+    runner.close()
+    assert runner.start_iteration == 2 and runner.best_score == float("inf")
+    assert torch.equal(trainer.lagrange.integral, ckpt["trainer"]["lagrange"]["integral"])
+    assert trainer.ppo.learning_rate == ckpt["trainer"]["ppo"]["learning_rate"]
+    resumed = Runner.resume(run_dir)
+    assert resumed.restarted and resumed.start_iteration == 2
+    resumed.close()
+
+    assert main([*args, "--iterations", "3", "--lagrange.lambda-max", "6", "--force"]) == 0
+    assert iterations_in_csv(run_dir) == [1, 2, 3]
+    rows, source_rows = ((d / "metrics.csv").read_text().splitlines() for d in (run_dir, trained[0]))
+    assert rows[:3] == source_rows[:3]
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert saved["init_from"] == str(source) and saved["lagrange"]["lambda_max"] == 6.0
+    assert saved["network"] == ckpt["config"]["network"]  # the checkpoint's config underneath
+    assert load_checkpoint(run_dir / "last.pt")["iteration"] == 3
+    assert load_checkpoint(run_dir / "best.pt")["iteration"] == 3  # the source's best score does not carry over
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(method="cncp", num_envs=0), "num_envs = 0"),
     (dict(method="saferl", epsilon=1.5), "epsilon = 1.5"),

@@ -70,6 +70,10 @@ def register(subparsers) -> None:
     p.add_argument("--config", metavar="FILE.json",
                    help="start from a saved training config (a run's config.json reproduces the run) instead of a "
                         "preset; the flags and overrides apply on top")
+    p.add_argument("--init-from", metavar="CKPT.pt",
+                   help="fine-tune: start from another run's checkpoint (its networks, optimizer, multipliers, "
+                        "curriculum and iteration; its metrics.csv rows up to there) under its config with the "
+                        "flags and overrides given on top; --iterations counts from the source's start")
     p.add_argument("--logger", choices=LOGGERS, default="tensorboard",
                    help="where the scalars, the config and the clips go (default: tensorboard; wandb needs "
                         "pip install 'quietpaw[wandb]', and logs offline unless a W&B server is configured)")
@@ -94,11 +98,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
-    if args.method is None and args.config is None and not (args.resume and args.run_dir):
-        raise ConfigError("the following arguments are required: --method (or --config FILE.json, or --resume "
-                          "with --run-dir)")
-    if args.resume and (args.config or args.overrides):
-        given = "--config" if args.config else args.overrides[0].split("=", 1)[0]
+    if args.method is None and args.config is None and args.init_from is None and not (args.resume and args.run_dir):
+        raise ConfigError("the following arguments are required: --method (or --config FILE.json, --init-from "
+                          "CKPT.pt, or --resume with --run-dir)")
+    if args.resume and (args.config or args.init_from or args.overrides):
+        given = "--config" if args.config else "--init-from" if args.init_from else args.overrides[0].split("=", 1)[0]
         raise ConfigError(f"--resume continues the saved config; {given} would change it (only --iterations, "
                           f"--torch-threads, --physics-threads, --checkpoint-every and --device may change)")
     check_logger(args.logger)
@@ -148,24 +152,32 @@ def run(args: argparse.Namespace) -> int:
 
 
 def train_config(args: argparse.Namespace):
-    """The new run's TrainConfig: the preset's (or the --config file's), the flags given, then the overrides."""
+    """The new run's TrainConfig: the preset's (or the --config file's, or the --init-from checkpoint's), the
+    flags given, then the overrides."""
     import dataclasses
 
     from quietpaw.cli.overrides import apply_overrides
-    from quietpaw.config import ConfigError, load_json
+    from quietpaw.config import ConfigError, from_dict, load_json
+    from quietpaw.learn.checkpoint import load_checkpoint
     from quietpaw.learn.config import TrainConfig, make_train_config
 
     given = {field: getattr(args, flag) for flag, field in FIELDS.items() if getattr(args, flag) is not None}
-    if args.config:
+    if args.init_from:
+        given["init_from"] = args.init_from
+    if args.config or args.init_from:
+        if args.config and args.init_from:
+            raise ConfigError("--config and --init-from exclude each other: the checkpoint holds its run's config")
+        source = "--config" if args.config else "--init-from"
         if args.preset:
-            raise ConfigError("--config and --preset exclude each other: a saved config already holds its "
-                              "preset's values")
+            raise ConfigError(f"{source} and --preset exclude each other: a saved config already holds its "
+                              f"preset's values")
         try:
-            saved = load_json(args.config, TrainConfig)
+            saved = (load_json(args.config, TrainConfig) if args.config
+                     else from_dict(TrainConfig, load_checkpoint(args.init_from)["config"]))
         except OSError as exc:
-            raise ConfigError(f"--config {args.config}: {exc.strerror or exc}") from None
+            raise ConfigError(f"{source} {args.config or args.init_from}: {exc.strerror or exc}") from None
         except ValueError as exc:  # not JSON, or not a training config
-            raise ConfigError(f"--config {args.config}: {exc}") from None
+            raise ConfigError(f"{source} {args.config or args.init_from}: {exc}") from None
         env = dataclasses.replace(saved.env, terrain=args.terrain) if args.terrain else saved.env
         cfg = dataclasses.replace(saved, env=env, **given)
     else:

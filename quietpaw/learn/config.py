@@ -191,6 +191,7 @@ class TrainConfig:
     torch_threads: int = 2  # torch intra-op threads (collection and update alternate with physics)
     physics_threads: int = 2  # threads stepping the simulation batch
     device: str = "cpu"  # torch device of the learner (networks, storage, update): "cpu", "cuda" or "cuda:K"
+    init_from: str = ""  # checkpoint the run started from (fine-tuning, `Runner.create`); "" = from scratch
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)

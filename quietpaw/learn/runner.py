@@ -15,6 +15,11 @@ One writer per run directory: `Runner.create` and `Runner.resume` take the lock 
 directory another process holds. Files are written atomically (a temporary file, then a rename);
 temporaries a crash left behind are removed when the next writer starts.
 
+Fine-tuning (`TrainConfig.init_from`): a new run may start from another run's checkpoint, under its own
+config (changed cost weights, multiplier cap, ...). It takes the checkpoint's whole trainer state and
+iteration, and the source run's metrics.csv rows up to it, so its curves and its curriculum continue where
+the source stopped; its best.pt starts afresh, since its probe scores answer to the new config.
+
 A checkpoint holds networks, normalizers, optimizer and learning rate, PID multiplier
 state, the RNG state, the iteration count, the config and its probe score, so
 `Runner.resume` continues at the checkpointed iteration (iterations after it are
@@ -178,12 +183,13 @@ class Runner:
     """Trains `cfg` into `run_dir`; build with `Runner.create` (new run) or `Runner.resume`."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, checkpoint: dict | None, lock: RunLock,
-                 restarted: bool = False) -> None:
+                 restarted: bool = False, forked: bool = False) -> None:
         """Use `create` or `resume`, which take `lock`. `restarted`: a resume found no checkpoint and
-        started the run over."""
+        started the run over; `forked`: `checkpoint` is `cfg.init_from`'s, not the run's own."""
         self.cfg, self.run_dir, self.checkpoint, self.lock = cfg, Path(run_dir), checkpoint, lock
         self.restarted = restarted
         self.start_iteration = int(checkpoint["iteration"]) if checkpoint else 0
+        self.forked = forked
         self.env = None
         self.trainer: Trainer | None = None
         self.log: MetricsLog | None = None
@@ -201,8 +207,15 @@ class Runner:
             lock.release()
             raise FileExistsError(f"run directory {run_dir} already holds a run ({', '.join(present)}); "
                                   "use --resume to continue it or --force to start over")
-        _remove_run_files(run_dir)
-        return cls(cfg, run_dir, None, lock)
+        try:
+            source = _init_checkpoint(cfg)
+            _remove_run_files(run_dir)
+            if source is not None:
+                _copy_metrics(Path(cfg.init_from).parent / "metrics.csv", run_dir / "metrics.csv")
+        except BaseException:
+            lock.release()
+            raise
+        return cls(cfg, run_dir, source, lock, forked=source is not None)
 
     @classmethod
     def resume(cls, run_dir: str | Path, iterations: int | None = None, torch_threads: int | None = None,
@@ -226,8 +239,11 @@ class Runner:
             changes = {k: v for k, v in changes.items() if v is not None}
             if not (run_dir / "last.pt").exists():
                 cfg = from_dict(TrainConfig, {**load_json(run_dir / "config.json"), **changes})
+                source = _init_checkpoint(cfg)
                 _remove_run_files(run_dir)
-                return cls(cfg, run_dir, None, lock, restarted=True)
+                if source is not None:
+                    _copy_metrics(Path(cfg.init_from).parent / "metrics.csv", run_dir / "metrics.csv")
+                return cls(cfg, run_dir, source, lock, restarted=True, forked=source is not None)
             checkpoint = load_checkpoint(run_dir / "last.pt")
             if iterations is not None and iterations < checkpoint["iteration"]:
                 raise ConfigError(f"iterations = {iterations}: expected at least the checkpointed "
@@ -259,7 +275,8 @@ class Runner:
             except CheckpointError:
                 self.close()
                 raise
-            self.wall_before, self.best_score = ckpt["wall_s"], ckpt["best_score"]
+            self.wall_before = ckpt["wall_s"]
+            self.best_score = math.inf if self.forked else ckpt["best_score"]
         return self.trainer
 
     def close(self) -> None:
@@ -369,6 +386,30 @@ class Runner:
             self.best_score = current
             save_checkpoint(self.run_dir / "best.pt", payload)
         save_checkpoint(self.run_dir / "last.pt", payload)
+
+
+def _init_checkpoint(cfg: TrainConfig) -> dict | None:
+    """The checkpoint `cfg.init_from` names (None for a run from scratch), checked against `cfg`: the same
+    method and number of environments (one multiplier each), and more iterations than it already has."""
+    if not cfg.init_from:
+        return None
+    checkpoint = load_checkpoint(cfg.init_from)
+    saved = checkpoint["config"]
+    for name in ("method", "num_envs"):
+        if saved[name] != getattr(cfg, name):
+            raise ConfigError(f"{name} = {getattr(cfg, name)!r}: expected {saved[name]!r}, the {name} of "
+                              f"init_from {cfg.init_from}")
+    if cfg.iterations <= checkpoint["iteration"]:
+        raise ConfigError(f"iterations = {cfg.iterations}: expected more than the iteration "
+                          f"{checkpoint['iteration']} that init_from {cfg.init_from} starts at")
+    return checkpoint
+
+
+def _copy_metrics(source: Path, target: Path) -> None:
+    """The source run's metrics.csv as the fine-tuning run's first rows (`MetricsLog` keeps those up to the
+    checkpoint's iteration); nothing when the checkpoint lies outside a run directory."""
+    if source.is_file():
+        atomic_write_bytes(target, source.read_bytes())
 
 
 def _remove_run_files(run_dir: Path) -> None:
