@@ -72,7 +72,7 @@ def measured_steps(policy, vx: float, eps: np.ndarray, gait_scales: dict[str, fl
 
 
 def step_energy_terms(env: Go2Env) -> dict[str, np.ndarray]:
-    """The acoustic cost's three terms of the env's last policy step, summed over substeps and feet (N,)."""
+    """The acoustic cost's terms of the env's last policy step, summed over substeps and feet (N,)."""
     ev = env.last_events  # slide_speed is 0 off contact, so "in contact" everywhere changes nothing
     terms = cost_mod.substep_energy_terms(env.cfg.cost, ev, np.ones(ev.slide_speed.shape), env.cfg.sim.timestep_s)
     return {name: value.sum(axis=(1, 2)) for name, value in terms.items()}
@@ -82,10 +82,10 @@ def cost_terms(policy, vx: float) -> dict[float, dict[str, float]]:
     """Per epsilon: each term's mean energy per policy step in units of E_ref."""
     cfg = policy.config.env.evaluation()
     eps = np.repeat(EPSILONS, ENVS_PER_EPSILON)
-    sums = {name: np.zeros(eps.size) for name in ("impact", "force", "slide")}
+    sums: dict[str, np.ndarray] = {}
     for env in measured_steps(policy, vx, eps):
         for name, value in step_energy_terms(env).items():
-            sums[name] += value
+            sums[name] = sums.get(name, 0.0) + value
     scale = MEASURED_STEPS * cfg.cost.e_ref
     return {e: {name: float(v[eps == e].mean()) / scale for name, v in sums.items()} for e in EPSILONS}
 
@@ -197,8 +197,8 @@ def main() -> None:
     if not policy.method.conditioned:
         raise ValueError(f"{args.policy}: method {policy.method.name} has no epsilon input (expected cncp, conc or rc)")
     print(f"{args.policy}: the cost's terms, dB re E_ref (share of the step energy)")
-    print("| vx (m/s) | epsilon | level | impact | force | slide |")
-    print("|---|---|---|---|---|---|")
+    print("| vx (m/s) | epsilon | level | impact | force | slide | scuff |")
+    print("|---|---|---|---|---|---|---|")
     for vx in args.speeds:
         for e, terms in cost_terms(policy, vx).items():
             total = sum(terms.values())

@@ -177,6 +177,19 @@ def test_a_shuffle_costs_more_than_a_soft_trot_at_the_same_speed():
         log_of(trot[0], steps), mic=QUIET_MIC) + 1.0
 
 
+def test_the_scuff_weight_matched_to_the_hard_floor_costs_a_tangential_touchdown_as_the_microphone_hears_it():
+    """l4 = scuff_efficiency l2: a touchdown at 1 m/s along the floor reads as far below one at 1 m/s
+    along the normal in the cost as at the microphone (-25 dB); with l4 = 0 the cost does not see it."""
+    cfg = cost_mod.CostConfig(l4=synth.SURFACES["hard"].scuff_efficiency * CFG.l2)
+    normal, scuff = touchdowns(1.0), touchdowns(0.0, tangential=1.0)
+    mic = [synth.db_proxy(log_of(ev, 400), mic=QUIET_MIC) for ev, _ in (normal, scuff)]
+    cost = [float(cost_mod.substep_energy(cfg, *ev, DT).sum()) for ev in (normal, scuff)]
+    expected = 10 * math.log10(synth.SURFACES["hard"].scuff_efficiency)
+    assert mic[1] - mic[0] == pytest.approx(expected, abs=0.5)
+    assert 10 * math.log10(cost[1] / cost[0]) == pytest.approx(expected, abs=0.5)
+    assert energy(*scuff) == 0.0
+
+
 def test_twice_the_cadence_at_equal_impacts_adds_3_db():
     slow, fast = touchdowns(0.5, period_steps=100), touchdowns(0.5, period_steps=50)
     mic = [synth.db_proxy(log_of(ev, 400), mic=QUIET_MIC) for ev, _ in (slow, fast)]
@@ -288,21 +301,23 @@ def test_the_level_slope_is_the_derivative_of_the_level_down_to_the_zero_of_c_ha
     np.testing.assert_array_equal(cost_mod.CostConfig(form="monotone").level_slope(j), np.ones(4))
 
 
-def test_the_energy_splits_into_its_impact_force_and_slide_terms():
-    """A touchdown at 1 m/s, then 0.1 s of sliding at 0.5 m/s with 50 N above the stance share:
-    each term sees only its own event and the terms add up to the energy."""
+def test_the_energy_splits_into_its_impact_force_slide_and_scuff_terms():
+    """A touchdown at 1 m/s down and 0.4 m/s along the floor, then 0.1 s of sliding at 0.5 m/s with
+    50 N above the stance share: each term sees only its own event and the terms add up to the energy."""
     steps = 1 + round(0.1 / DT)
     contact = np.zeros((steps + 1, 4), bool)
     contact[1:, 0] = True
     vel = np.zeros((steps + 1, 4, 3))
-    vel[0, 0] = [0.0, 0.0, -1.0]
+    vel[0, 0] = [0.4, 0.0, -1.0]
     vel[2:, 0] = [0.5, 0.0, 0.0]
     force = np.zeros((steps + 1, 4))
     force[2:, 0] = MASS * cost_mod.GRAVITY / 2 + 50.0
     ev, c = scripted(contact, vel, force)
-    terms = {k: float(v.sum()) for k, v in cost_mod.substep_energy_terms(CFG, ev, c, DT).items()}
-    assert terms["impact"] == pytest.approx(CFG.l2 * 1.0 / CFG.sigma_vel)
+    cfg = cost_mod.CostConfig(l4=0.01)
+    terms = {k: float(v.sum()) for k, v in cost_mod.substep_energy_terms(cfg, ev, c, DT).items()}
+    assert terms["impact"] == pytest.approx(cfg.l2 * 1.0 / cfg.sigma_vel)
     held = (steps - 1) * DT
-    assert terms["force"] == pytest.approx(CFG.l1 * held / CFG.force_time_s)
-    assert terms["slide"] == pytest.approx(CFG.l3 * (0.25 / CFG.sigma_vel) * held / CFG.slide_time_s)
-    assert sum(terms.values()) == pytest.approx(energy(ev, c))
+    assert terms["force"] == pytest.approx(cfg.l1 * held / cfg.force_time_s)
+    assert terms["slide"] == pytest.approx(cfg.l3 * (0.25 / cfg.sigma_vel) * held / cfg.slide_time_s)
+    assert terms["scuff"] == pytest.approx(cfg.l4 * 0.16 / cfg.sigma_vel)
+    assert sum(terms.values()) == pytest.approx(float(cost_mod.substep_energy(cfg, ev, c, DT).sum()))

@@ -7,15 +7,19 @@
     D_ik   = (F_ik - F_s)+   normal contact force above the static stance share F_s = m g / 2
              (m the environment's actual mass, payload included)
     w_ik   = |v - (n . v) n| tangential (sliding) speed of a foot in contact, 0 in the air
+    s_ik   = the tangential speed of the substep before a touchdown, 0 on every other substep
 
     e_ik = l2 u_ik^2 / sv  +  l1 (D_ik / sF)^2 dt / T_F  +  l3 (w_ik^2 / sv) (dt / T_S) contact_ik
+           +  l4 s_ik^2 / sv
 
 with the paper's l1 = l2 = 0.5, sv = 0.5 m^2/s^2, sF = 50 N. T_F = 0.1 s: a 50 N excess held
 for 0.1 s costs as much as one touchdown at u^2 = sv. T_S = 0.1 s and l3 = 0.1: sliding at
 w^2 = sv for 0.1 s costs a fifth of that touchdown, still about 7x what the simulated
 microphone hears of it on a hard floor, so a shuffle costs 11x a soft trot (docs/environment.md;
 at l3 = 0.5 sliding was half of the quiet end's cost and the cost's level moved half as far as
-the microphone, docs/benchmarks.md). The step energy E_t = sum of e_ik over the policy step's
+the microphone, docs/benchmarks.md). l4 charges a touchdown's tangential speed, the scuff the
+simulated microphone hears at `Surface.scuff_efficiency` of a normal touchdown (0.003 on a hard
+floor, so l4 = 0.003 l2 matches it). The step energy E_t = sum of e_ik over the policy step's
 substeps and feet: additive, zero when standing still, never saturating.
 
 Normalization (SPEC Sec. 2): the episode's normalized cost is a level in dB below a loud
@@ -56,7 +60,7 @@ class CostConfig:
     """Constants of the noise cost (SPEC Sec. 2). Every one is written into policy.json.
 
     form: "acoustic" (default), "monotone" or "literal" (see the module docstring).
-    l1, l2, l3: weights of the force, impact-speed and sliding terms (paper: l1 = l2 = 0.5).
+    l1, l2, l3, l4: weights of the force, impact-speed, sliding and scuff terms (paper: l1 = l2 = 0.5).
     sigma_force: sF (N) (paper: 50).  sigma_vel: sv (m^2/s^2) (paper: 0.5).
     force_time_s: T_F (s), acoustic only: a 50 N excess held this long costs as much as one
         touchdown at u^2 = sv.  slide_time_s: T_S (s), acoustic only, the same for sliding.
@@ -70,6 +74,7 @@ class CostConfig:
     l1: float = 0.5
     l2: float = 0.5
     l3: float = 0.1
+    l4: float = 0.0
     sigma_force: float = 50.0
     sigma_vel: float = 0.5
     force_time_s: float = 0.1
@@ -86,7 +91,7 @@ class CostConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
                                                                                      and value > 0):
                 raise ConfigError(f"cost.{name} = {value!r}: expected a positive finite number")
-        for name in ("l1", "l2", "l3"):
+        for name in ("l1", "l2", "l3", "l4"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
                                                                                      and value >= 0):
@@ -202,16 +207,16 @@ def foot_events(contact: np.ndarray, foot_vel: np.ndarray, normal_force: np.ndar
 
 
 def substep_energy_terms(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, dt: float) -> dict[str, np.ndarray]:
-    """The three terms of e_ik (acoustic form), each (N, S, 4): "impact", "force", "slide"."""
+    """The terms of e_ik (acoustic form), each (N, S, 4): "impact", "force", "slide", "scuff"."""
     return {"impact": cfg.l2 * np.square(ev.normal_speed) / cfg.sigma_vel,
             "force": cfg.l1 * np.square(ev.force_excess / cfg.sigma_force) * (dt / cfg.force_time_s),
-            "slide": cfg.l3 * (np.square(ev.slide_speed) / cfg.sigma_vel) * (dt / cfg.slide_time_s) * contact}
+            "slide": cfg.l3 * (np.square(ev.slide_speed) / cfg.sigma_vel) * (dt / cfg.slide_time_s) * contact,
+            "scuff": cfg.l4 * np.square(ev.touchdown_tangential) / cfg.sigma_vel}
 
 
 def substep_energy(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, dt: float) -> np.ndarray:
     """e_ik of the acoustic form, (N, S, 4); see the module docstring."""
-    terms = substep_energy_terms(cfg, ev, contact, dt)
-    return terms["impact"] + terms["force"] + terms["slide"]
+    return sum(substep_energy_terms(cfg, ev, contact, dt).values())
 
 
 def substep_cost(cfg: CostConfig, force: np.ndarray, contact: np.ndarray, v_impact: np.ndarray) -> np.ndarray:
