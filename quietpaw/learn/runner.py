@@ -208,10 +208,7 @@ class Runner:
             raise FileExistsError(f"run directory {run_dir} already holds a run ({', '.join(present)}); "
                                   "use --resume to continue it or --force to start over")
         try:
-            source = _init_checkpoint(cfg)
-            _remove_run_files(run_dir)
-            if source is not None:
-                _copy_metrics(Path(cfg.init_from).parent / "metrics.csv", run_dir / "metrics.csv")
+            source = _start_over(cfg, run_dir)
         except BaseException:
             lock.release()
             raise
@@ -239,10 +236,7 @@ class Runner:
             changes = {k: v for k, v in changes.items() if v is not None}
             if not (run_dir / "last.pt").exists():
                 cfg = from_dict(TrainConfig, {**load_json(run_dir / "config.json"), **changes})
-                source = _init_checkpoint(cfg)
-                _remove_run_files(run_dir)
-                if source is not None:
-                    _copy_metrics(Path(cfg.init_from).parent / "metrics.csv", run_dir / "metrics.csv")
+                source = _start_over(cfg, run_dir)
                 return cls(cfg, run_dir, source, lock, restarted=True, forked=source is not None)
             checkpoint = load_checkpoint(run_dir / "last.pt")
             if iterations is not None and iterations < checkpoint["iteration"]:
@@ -405,11 +399,16 @@ def _init_checkpoint(cfg: TrainConfig) -> dict | None:
     return checkpoint
 
 
-def _copy_metrics(source: Path, target: Path) -> None:
-    """The source run's metrics.csv as the fine-tuning run's first rows (`MetricsLog` keeps those up to the
-    checkpoint's iteration); nothing when the checkpoint lies outside a run directory."""
-    if source.is_file():
-        atomic_write_bytes(target, source.read_bytes())
+def _start_over(cfg: TrainConfig, run_dir: Path) -> dict | None:
+    """Empty `run_dir` of run files for a run of `cfg` from its start; a fine-tuning run gets its source run's
+    metrics.csv (`MetricsLog` keeps the rows up to the checkpoint's iteration; none when the checkpoint lies
+    outside a run directory). Returns the `init_from` checkpoint, or None."""
+    source = _init_checkpoint(cfg)
+    _remove_run_files(run_dir)
+    metrics = Path(cfg.init_from).parent / "metrics.csv"
+    if source is not None and metrics.is_file():
+        atomic_write_bytes(run_dir / "metrics.csv", metrics.read_bytes())
+    return source
 
 
 def _remove_run_files(run_dir: Path) -> None:
