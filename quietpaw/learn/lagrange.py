@@ -48,7 +48,10 @@ the deterministic policy stood still at 1 m/s wherever its multiplier had passed
 the run capped at 2 walked at every epsilon and checkpoint measured; capped at 3 it stood
 again, until a walking command the trunk does not follow ended the episode as a stall, with
 the fall cost (`EnvConfig.stall_s`): with stalls, the cap of 3 walks at every epsilon and its
-knob is wider than the cap of 2's (docs/benchmarks.md).
+knob is wider than the cap of 2's (docs/benchmarks.md). At 3 every environment below epsilon ~0.4
+sits at the cap; fine-tuned for 300 iterations at 6, the shipped run's knob widened from 5.4 to 7.8
+dB(A) at 1 m/s, walking at every epsilon (docs/benchmarks.md, "CNCP fine-tuned with the multiplier
+cap at 6"); the default stays 3 until a run from scratch at 6 has been measured.
 """
 
 from __future__ import annotations
