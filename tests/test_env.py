@@ -1,5 +1,6 @@
 """The Go2 environment on real MuJoCo physics: standing, impacts, the noise cost, resets."""
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -10,6 +11,7 @@ from quietpaw.sim.engine import State
 from quietpaw.sim.mujoco_batch import MujocoBatchEngine
 from quietpaw.task import commands as C
 from quietpaw.task import cost as cost_mod
+from quietpaw.task import randomization
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
@@ -267,3 +269,50 @@ def test_configs_saved_before_stalls_load_without_them():
 
     saved = {k: v for k, v in to_dict(EnvConfig()).items() if k != "stall_s"}
     assert from_dict(EnvConfig, saved).stall_s == 0.0 and EnvConfig().stall_s > 0
+
+
+def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monkeypatch):
+    """randomize(elliptic_cone) gives those environments exactly the physics of a scene_mjx
+    compiled with the elliptic cone (and its solver iterations); the others stay pyramidal."""
+
+    def walk(eng: MujocoBatchEngine) -> np.ndarray:
+        eng.set_state(np.arange(eng.num_envs), standing_state(eng.num_envs, 0.30))
+        for k in range(60):  # a 3 Hz joint wave: feet lift, land and slide
+            wave = 0.3 * np.sin(2 * np.pi * 3 * k * 0.02 + np.arange(12))
+            eng.step(np.tile(go2.DEFAULT_JOINT_POS + wave, (eng.num_envs, 1)))
+        return eng.state().joint_pos
+
+    mixed = MujocoBatchEngine(go2.SimConfig(), 2, num_threads=1)
+    mixed.randomize(np.arange(2), {"elliptic_cone": np.array([True, False])})
+    q_mixed = walk(mixed)
+    pyramidal = walk(MujocoBatchEngine(go2.SimConfig(), 1, num_threads=1))
+
+    load = go2.load_spec
+
+    def load_elliptic(scene):
+        spec = load(scene)
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        return spec
+
+    monkeypatch.setattr(go2, "load_spec", load_elliptic)
+    monkeypatch.setitem(go2.SCENE_SOLVER, "mjx", go2.ELLIPTIC_SOLVER)
+    elliptic = walk(MujocoBatchEngine(go2.SimConfig(), 1, num_threads=1))
+    np.testing.assert_allclose(q_mixed[0], elliptic[0], atol=1e-9)
+    np.testing.assert_allclose(q_mixed[1], pyramidal[0], atol=1e-9)
+    assert np.abs(q_mixed[0] - q_mixed[1]).max() > 1e-2  # the cone matters for this motion
+
+
+def test_elliptic_cone_share_is_drawn_per_environment_and_only_when_asked():
+    rng = np.random.default_rng(0)
+    cfg = randomization.RandomizationConfig(elliptic_cone_share=0.25)
+    drawn = randomization.sample_static(cfg, 20000, rng)["elliptic_cone"]
+    assert abs(drawn.mean() - 0.25) < 0.01
+    # at the default 0 nothing is drawn: the random stream (and every run made before) is unchanged
+    plain = randomization.sample_static(randomization.RandomizationConfig(), 5, np.random.default_rng(1))
+    assert "elliptic_cone" not in plain
+    env = Go2Env(EnvConfig(randomization=randomization.RandomizationConfig(elliptic_cone_share=1.0)), 3,
+                 num_threads=1)
+    assert (env.engine.batch.expand("opt.cone") == mujoco.mjtCone.mjCONE_ELLIPTIC).all()
+    assert (env.engine.batch.expand("opt.iterations") >= go2.ELLIPTIC_SOLVER[0]).all()
+    with pytest.raises(ConfigError, match="elliptic_cone_share.*1.5"):
+        randomization.RandomizationConfig(elliptic_cone_share=1.5)

@@ -152,6 +152,9 @@ class MujocoBatchEngine:
             (MuJoCo contacts are soft; a lower damping ratio bounces more).
         payload: mass added to the trunk (kg).  gravity: (k, 3) gravity vector (m/s^2).
         motor_strength, kp_factor, kd_factor: multiply the PD torque, Kp and Kd.
+        elliptic_cone: bool; True simulates the environment's contacts with the elliptic
+            friction cone (with at least `go2.ELLIPTIC_SOLVER` solver iterations), False with
+            the scene's own cone.
         """
         ids = np.asarray(ids)
         if ids.size == 0:
@@ -170,6 +173,14 @@ class MujocoBatchEngine:
             need_const = True
         if "gravity" in params:
             b.expand("opt.gravity")[ids] = params["gravity"]
+        if "elliptic_cone" in params:
+            on = np.asarray(params["elliptic_cone"], dtype=bool)
+            m = self.model.opt
+            b.expand("opt.cone")[ids] = np.where(on, int(mujoco.mjtCone.mjCONE_ELLIPTIC), m.cone)
+            b.expand("opt.iterations")[ids] = np.where(on, max(m.iterations, go2.ELLIPTIC_SOLVER[0]), m.iterations)
+            b.expand("opt.ls_iterations")[ids] = np.where(on, max(m.ls_iterations, go2.ELLIPTIC_SOLVER[1]),
+                                                          m.ls_iterations)
+            need_const = True
         if {"motor_strength", "kp_factor", "kd_factor"} & params.keys():
             k = ids.size
             strength = params.get("motor_strength", np.ones(k))[:, None]

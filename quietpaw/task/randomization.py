@@ -30,6 +30,10 @@ class RandomizationConfig:
         horizontal velocity kick of up to push_velocity (m/s).
     latency_substeps: the first k (drawn from 0..latency_substeps) physics substeps of
         each policy step still track the previous targets (k * 5 ms of delay).
+    elliptic_cone_share: share of the environments (drawn once, in [0, 1]) that simulate their
+        contacts with the elliptic friction cone of the full model (scene.xml) instead of
+        scene_mjx's pyramidal one. The cone is the largest difference between the two models for a
+        quiet gait (docs/benchmarks.md, "The friction cone"); 0 keeps every environment pyramidal.
     """
 
     enabled: bool = True
@@ -43,6 +47,7 @@ class RandomizationConfig:
     push_interval_s: float = 15.0
     push_velocity: float = 0.5
     latency_substeps: int = 1
+    elliptic_cone_share: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("friction", "restitution", "payload_kg", "motor_strength", "kp_factor", "kd_factor",
@@ -56,16 +61,21 @@ class RandomizationConfig:
             raise ConfigError(f"randomization.restitution must lie in [0, 1), got {self.restitution}")
         if self.latency_substeps < 0 or self.push_interval_s <= 0 or self.push_velocity < 0:
             raise ConfigError("randomization: latency_substeps, push_velocity must be >= 0 and push_interval_s > 0")
+        if not 0 <= self.elliptic_cone_share <= 1:
+            raise ConfigError(f"randomization.elliptic_cone_share must lie in [0, 1], got {self.elliptic_cone_share}")
 
 
 def sample_static(cfg: RandomizationConfig, k: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Engine parameters drawn once per environment (see Engine.randomize)."""
     u = rng.uniform
-    return {
+    static = {
         "friction": u(*cfg.friction, size=k),
         "restitution": u(*cfg.restitution, size=k),
         "payload": u(*cfg.payload_kg, size=k),
     }
+    if cfg.elliptic_cone_share > 0:  # drawn only when used, so runs without it draw as before
+        static["elliptic_cone"] = rng.random(k) < cfg.elliptic_cone_share
+    return static
 
 
 def sample_reset(cfg: RandomizationConfig, k: int, rng: np.random.Generator, decimation: int) -> dict[str, np.ndarray]:
