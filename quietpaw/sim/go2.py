@@ -38,10 +38,10 @@ SCENES = {"mjx": "scene_mjx", "full": "scene"}
 SCENE_SOLVER = {"mjx": (3, 5), "full": (0, 0)}
 # Solver iterations (iterations, ls_iterations) at least for an environment switched to the elliptic
 # friction cone (`MujocoBatchEngine.randomize`). Unconverged elliptic contacts give force spikes that
-# the squared force excess of the acoustic cost magnifies (a fine-tuning at 10 / 10 had iterations whose
-# mean per-step cost jumped from 0.05 to 40-2,260). Under random
-# actions (std 0.5, 128 environments x 200 steps) the largest per-step cost is 35 at 10 / 10 and 1.5 at
-# 30 / 30, as at 100 / 50 (pyramidal 3 / 5: 2.8, scene.xml: 1.1). Elliptic steps cost about 2x pyramidal.
+# the squared force excess of the acoustic cost magnifies: a fine-tuning at 10 / 10 had iterations
+# whose mean per-step cost jumped from 0.05 to 40-2,260. Under random actions (std 0.5, 128
+# environments x 200 steps) the largest per-step cost is 35 at 10 / 10 and 1.5 at 30 / 30, as at
+# 100 / 50 (pyramidal 3 / 5: 2.8, scene.xml: 1.1). Elliptic steps cost about 2x pyramidal ones.
 ELLIPTIC_SOLVER = (30, 30)
 # Bodies whose contact with anything ends an episode (a fall or a kneel).
 TOUCH_BODIES = ("base",) + tuple(f"{leg}_{part}" for leg in FEET for part in ("hip", "thigh"))
