@@ -29,7 +29,6 @@ from quietpaw.sim import go2
 FULL_FOOT_RADIUS_M = 0.022  # scene.xml's foot spheres (scene_mjx: 0.0175)
 FULL_JOINT_FRICTIONLOSS = 0.2  # N m, scene.xml's joint default (scene_mjx: none)
 FULL_SOLVER = (100, 50)  # MuJoCo's defaults, which scene.xml keeps
-FEET = ("FL", "FR", "RL", "RR")
 
 # name -> (what it changes, whether it edits each part: foot, friction loss, cone, solver, whole scene)
 EDITS = {
@@ -52,7 +51,7 @@ def edited_loader(parts: tuple[str, ...], load=go2.load_spec):
             return load("full")
         spec = load(scene)
         for geom in spec.geoms:
-            if "foot" in parts and geom.name in FEET:
+            if "foot" in parts and geom.name in go2.FEET:  # the foot geoms carry the legs' names
                 geom.size = [FULL_FOOT_RADIUS_M, 0, 0]
         for joint in spec.joints:
             if "frictionloss" in parts and joint.name.endswith("_joint"):
@@ -98,8 +97,8 @@ def main() -> None:
                 go2.load_spec, go2.SCENE_SOLVER["mjx"] = load, mjx_solver
             if code:
                 raise SystemExit(code)
-            for r in csv.DictReader(open(out / "eval.csv")):
-                rows.append({"edit": name, "what": label, **{c: float(r[c]) for c in COLUMNS}})
+            with open(out / "eval.csv", newline="") as f:
+                rows += [{"edit": name, "what": label, **{c: float(r[c]) for c in COLUMNS}} for r in csv.DictReader(f)]
     if args.out:
         tmp_path = args.out / "table.json.tmp"
         tmp_path.write_text(json.dumps(rows, indent=1))
