@@ -12,7 +12,7 @@ Settling is the time from the start of a segment (for the first: the first whole
 which the level stays within 1.5 dB of the target to the segment's end. Writes governor.md (the
 table), one CSV and one Fig. 5-style plot per run into --out.
 
-    python benchmarks/governor.py [--policy policies/cncp-flat] [--surfaces hard rubber] [--out DIR]
+    python benchmarks/governor.py [--policy policies/cncp-flat] [--surfaces hard rubber] [--db-window S] [--out DIR]
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ from quietpaw.deploy.sim2sim import Sim2Sim, Sim2SimConfig, parse_schedule
 from quietpaw.deploy.surface_sweep import SweepConfig, calibrate_surface
 
 BAND_DB = 1.5
-SETTLE_S, WINDOW_S = 2.0, 1.0  # the microphone listens from 2 s; its first whole window ends at 3 s
+SETTLE_S = 2.0  # the microphone listens from 2 s; its first whole window ends one window later
+WINDOW_S = 1.0  # the default sliding window of the level, s (--db-window)
 SEGMENT_S = 10.0
 
 
@@ -47,9 +48,9 @@ def settling(log: dict, target: float, start: float, end: float) -> tuple[float,
 
 
 def run(policy, surface: str, floor: LevelModel, target: float, out: Path, name: str, schedule: str,
-        slowdown: bool = False) -> dict:
+        window: float, slowdown: bool = False) -> dict:
     duration = max(t for t, _ in parse_schedule(schedule)) + SEGMENT_S
-    cfg = Sim2SimConfig(duration_s=duration, settle_s=SETTLE_S, db_window_s=WINDOW_S, surface=surface,
+    cfg = Sim2SimConfig(duration_s=duration, settle_s=SETTLE_S, db_window_s=window, surface=surface,
                         vx_schedule=parse_schedule(schedule), governor=GovernorConfig(target, allow_slowdown=slowdown),
                         floor_calibration=floor)
     result = Sim2Sim(policy, cfg).run()
@@ -59,7 +60,7 @@ def run(policy, surface: str, floor: LevelModel, target: float, out: Path, name:
                   f"{target:.1f} dB(A){', slowdown allowed' if slowdown else ''}")
     segments = []
     for i, (t0, v) in enumerate(parse_schedule(schedule)):
-        start = max(t0, SETTLE_S + WINDOW_S)
+        start = max(t0, SETTLE_S + window)
         end = t0 + SEGMENT_S
         seconds, worst = settling(log, target, start, end)
         part = (log["t"] > start) & (log["t"] <= end)
@@ -72,25 +73,25 @@ def run(policy, surface: str, floor: LevelModel, target: float, out: Path, name:
             "events": result.governor_events}
 
 
-def floor_rows(policy, surface: str, out: Path) -> tuple[LevelModel, list[dict]]:
+def floor_rows(policy, surface: str, out: Path, window: float) -> tuple[LevelModel, list[dict]]:
     floor = calibrate_surface(policy, SweepConfig(base=Sim2SimConfig(duration_s=8.0, settle_s=SETTLE_S,
-                                                                     db_window_s=WINDOW_S, surface=surface)))
+                                                                     db_window_s=window, surface=surface)))
     floor.save(out / f"floor-{surface}.json")
     low = max(floor.level(0, 0.5), floor.level(0, 1.5))  # a target both speeds reach lies in [low, high]
     high = min(floor.level(1, 0.5), floor.level(1, 1.5))
     steps_target, steps_slowdown = ((low + high) / 2, False) if low < high else (
         (floor.level(0, 0.5) + floor.level(1, 0.5)) / 2, True)
     unreachable = floor.level(0, 1.5) - 5.0
-    runs = [run(policy, surface, floor, (floor.level(0, 1.0) + floor.level(1, 1.0)) / 2, out, "hold", "0:1.0"),
-            run(policy, surface, floor, steps_target, out, "steps", "0:0.5,10:1.5,20:0.5,30:1.5", steps_slowdown),
-            run(policy, surface, floor, unreachable, out, "unreachable", "0:1.5"),
-            run(policy, surface, floor, unreachable, out, "unreachable-slowdown", "0:1.5", True)]
+    runs = [run(policy, surface, floor, (floor.level(0, 1.0) + floor.level(1, 1.0)) / 2, out, "hold", "0:1.0", window),
+            run(policy, surface, floor, steps_target, out, "steps", "0:0.5,10:1.5,20:0.5,30:1.5", window, steps_slowdown),
+            run(policy, surface, floor, unreachable, out, "unreachable", "0:1.5", window),
+            run(policy, surface, floor, unreachable, out, "unreachable-slowdown", "0:1.5", window, True)]
     return floor, runs
 
 
-def markdown(policy_name: str, floors: list[tuple[str, LevelModel, list[dict]]]) -> str:
+def markdown(policy_name: str, floors: list[tuple[str, LevelModel, list[dict]]], window: float) -> str:
     lines = [f"Noise governor on `{policy_name}` (sim2sim, scene.xml, dt 0.002 s; simulated microphone, "
-             f"{WINDOW_S:g} s window, listening from {SETTLE_S:g} s)", "",
+             f"{window:g} s window, listening from {SETTLE_S:g} s)", "",
              "| floor | calibrated L(eps 0 / 1) at 0.5, 1.0, 1.5 m/s (dB(A)) | fit rms (dB) |", "|---|---|---|"]
     for surface, floor, _ in floors:
         levels = ", ".join(f"{floor.level(0, v):.1f} / {floor.level(1, v):.1f}" for v in (0.5, 1.0, 1.5))
@@ -118,15 +119,18 @@ def main() -> None:
     parser.add_argument("--policy", default="policies/cncp-flat", help="exported policy directory")
     parser.add_argument("--surfaces", nargs="+", default=["hard", "rubber"])
     parser.add_argument("--out", default="governor-bench", help="output folder (default: governor-bench)")
+    parser.add_argument("--db-window", type=float, default=WINDOW_S, help="the level's sliding window, s (default: 1)")
     args = parser.parse_args()
+    if not args.db_window > 0:
+        parser.error(f"--db-window {args.db_window}: expected a window longer than 0 s")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     policy = load_exported(args.policy)
     floors = []
     for surface in args.surfaces:
-        floor, runs = floor_rows(policy, surface, out)
+        floor, runs = floor_rows(policy, surface, out, args.db_window)
         floors.append((surface, floor, runs))
-    text = markdown(args.policy, floors)
+    text = markdown(args.policy, floors, args.db_window)
     (out / "governor.md").write_text(text)
     print(text, end="")
 

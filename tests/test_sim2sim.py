@@ -23,6 +23,7 @@ NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidde
 GO2_WEIGHT = 15.21 * 9.81  # N
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))
+WIDE_KNOB = REPO / "policies" / "conc-flat"  # a shipped policy whose knobs at 0.5 and 1.5 m/s overlap
 
 
 @pytest.fixture(scope="module")
@@ -165,3 +166,29 @@ def test_calibrate_surface_then_govern_a_trained_policy(tmp_path, capsys):
     assert main([*args, "--allow-slowdown", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert not summary["fell"] and summary["vx"] < 0.9  # slowed down instead
+
+
+@pytest.mark.skipif(not (WIDE_KNOB / "policy.onnx").is_file(), reason=f"no exported policy at {WIDE_KNOB}")
+def test_governor_holds_one_target_through_a_speed_step_without_slowing_down(tmp_path):
+    """A target inside both the 0.5 and the 1.5 m/s knob: epsilon falls when the speed rises, the level
+    stays at the target in both segments, and the operator's speed is never lowered."""
+    from quietpaw.deploy.governor import GovernorConfig
+    from quietpaw.deploy.surface_sweep import SweepConfig, calibrate_surface
+
+    policy = load_exported(WIDE_KNOB)
+    base = Sim2SimConfig(duration_s=6.0, settle_s=1.0, db_window_s=2.0, surface="hard")
+    floor = calibrate_surface(policy, SweepConfig(base=base, epsilons=(0.0, 1.0), speeds=(0.5, 1.5), measure_s=3.0))
+    low, high = floor.level(0, 1.5), floor.level(1, 0.5)
+    assert low + 1.0 < high  # the knobs overlap
+    target = (low + high) / 2
+    cfg = Sim2SimConfig(duration_s=20.0, settle_s=1.0, db_window_s=2.0, surface="hard",
+                        vx_schedule=parse_schedule("0:0.5,10:1.5"), governor=GovernorConfig(target),
+                        floor_calibration=floor)
+    result = Sim2Sim(policy, cfg).run()
+    log = result.columns()
+    assert not result.fell and not result.governor_events and not log["unreachable"].any()
+    assert np.all(log["vx_cmd"] == log["vx_request"])  # no slowdown
+    slow, fast = (log["t"] > 5) & (log["t"] <= 10), log["t"] > 15
+    for part in (slow, fast):
+        assert abs(np.mean(log["level_db"][part]) - target) < 1.0
+    assert np.mean(log["epsilon"][slow]) > np.mean(log["epsilon"][fast]) + 0.3
