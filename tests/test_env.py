@@ -173,6 +173,23 @@ def test_rough_heightmap_matches_the_simulated_ground():
     assert np.ptp(ground) > 0.02  # it is really rough
 
 
+def test_rough_spawns_leave_a_whole_episode_at_the_fastest_command_on_the_field():
+    """Off the heightfield there is no ground: every spawn must be an episode's walk from its edge."""
+    from quietpaw.sim.terrain import TerrainConfig
+
+    cfg = EnvConfig(terrain="rough")
+    env = Go2Env(cfg, 64, seed=0, num_threads=1)
+    env.reset()
+    xy = env.engine.state().base_pos[:, :2]
+    half = cfg.rough.size_m / 2
+    assert (np.abs(xy).max(axis=0) + cfg.reach_m < half).all()
+    assert np.ptp(xy[:, 0]) > 1.0  # still spread out
+    assert cfg.reach_m == pytest.approx(20.0 * np.hypot(2.25, 0.4))
+    with pytest.raises(ConfigError, match=r"rough.size_m = 40 m.*at least 93.4 m"):
+        EnvConfig(terrain="rough", rough=TerrainConfig(size_m=40.0))
+    EnvConfig(terrain="flat", rough=TerrainConfig(size_m=40.0))  # flat ground has no edge
+
+
 def test_bad_config_values_raise_clear_errors():
     with pytest.raises(ConfigError, match="-3"):
         Go2Env(EnvConfig(), -3)

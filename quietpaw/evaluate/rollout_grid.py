@@ -30,7 +30,7 @@ from quietpaw.config import ConfigError, save_csv, save_json, to_dict
 from quietpaw.evaluate.report import CSV_NAME
 from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim.engine import State
-from quietpaw.sim.terrain import check_kind
+from quietpaw.sim.terrain import TerrainConfig, check_kind
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig, measured_with
 from quietpaw.task.env import Go2Env
@@ -178,7 +178,11 @@ def plan_run(run_dir: str | os.PathLike, grid: GridConfig) -> RunPlan:
         policy = load_policy(ckpt)
     except ConfigError as exc:
         raise ConfigError(f"run {path}: {exc}") from exc
-    env = dataclasses.replace(policy.config.env.evaluation(), terrain=grid.terrain or policy.config.terrain)
+    env = policy.config.env.evaluation()
+    if grid.terrain is not None and grid.terrain != env.terrain:
+        # A run trained on flat ground was never shaped by its rough-ground settings: today's defaults.
+        rough = TerrainConfig() if grid.terrain == "rough" else env.rough
+        env = dataclasses.replace(env, terrain=grid.terrain, rough=rough)
     if grid.duration_s is not None:
         env.episode_length_s = grid.duration_s
     if grid.cost_form is not None:

@@ -25,14 +25,16 @@ class TerrainConfig:
     amplitude_m: rough only, peak-to-peak height of the bumps (m). Default 0.06 m:
         uneven enough to disturb the gait at the Go2's 0.3 m leg length, low enough to walk.
     resolution_m: rough only, heightfield cell size (m).
-    size_m: rough only, side of the square field (m), centred on the origin.
+    size_m: rough only, side of the square field (m), centred on the origin. Default 100 m: a
+        robot spawned near the centre walking a whole 20 s episode at the fastest command
+        (2.28 m/s) stays on it (`EnvConfig` checks this; off the field there is no ground).
     smoothing_cells: rough only, width of the box filter applied to the noise (cells).
     seed: rough only, seed of the height noise.
     """
 
     amplitude_m: float = 0.06
     resolution_m: float = 0.1
-    size_m: float = 40.0
+    size_m: float = 100.0
     smoothing_cells: int = 2
     seed: int = 0
 

@@ -23,6 +23,8 @@ from quietpaw.task.observations import ObservationConfig
 from quietpaw.task.randomization import RandomizationConfig
 from quietpaw.task.rewards import RewardConfig
 
+SPAWN_MARGIN_M = 1.0  # rough ground: what stays between the farthest a robot can walk and the field's edge (m)
+
 
 @dataclass
 class EnvConfig:
@@ -76,6 +78,23 @@ class EnvConfig:
             raise ConfigError(f"stall_min_speed = {self.stall_min_speed!r}: expected a speed > 0 m/s")
         if self.action_scale <= 0 or self.clip_actions <= 0:
             raise ConfigError(f"action_scale and clip_actions must be > 0, got {self.action_scale}, {self.clip_actions}")
+        if self.terrain == "rough" and self.spawn_span_m < 0:
+            need = 2 * (self.reach_m + SPAWN_MARGIN_M)
+            raise ConfigError(f"rough.size_m = {self.rough.size_m:g} m: too small for {self.episode_length_s:g} s episodes "
+                              f"at up to {self.reach_m / self.episode_length_s:.2f} m/s, which leave the field (off it "
+                              f"there is no ground); expected at least {need:.1f} m")
+
+    @property
+    def reach_m(self) -> float:
+        """The farthest a robot can walk in one episode at the fastest command (m)."""
+        c = self.commands
+        return self.episode_length_s * math.hypot(max(map(abs, c.vx)), max(map(abs, c.vy)))
+
+    @property
+    def spawn_span_m(self) -> float:
+        """Rough ground: robots spawn within +- this of the field's centre in x and y (m), so that a
+        whole episode at the fastest command stays on the field; negative if the field is too small."""
+        return self.rough.size_m / 2 - self.reach_m - SPAWN_MARGIN_M
 
     @property
     def policy_dt(self) -> float:

@@ -299,9 +299,8 @@ class Go2Env:
             self.engine.randomize(ids, params)
             self.push_timer[ids] = rng.uniform(0, cfg.randomization.push_interval_s, k)
         xy = np.zeros((k, 2))
-        if cfg.terrain == "rough":
-            span = cfg.rough.size_m / 2 - 2.0
-            xy = rng.uniform(-span, span, (k, 2))
+        if cfg.terrain == "rough":  # near the centre: a whole episode stays on the field
+            xy = rng.uniform(-cfg.spawn_span_m, cfg.spawn_span_m, (k, 2))
         yaw = rng.uniform(-np.pi, np.pi, k)
         quat = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
         z = self.engine.ground_height(xy[:, None])[:, 0] + cfg.init_height
