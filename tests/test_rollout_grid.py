@@ -8,6 +8,7 @@ import shutil
 
 import numpy as np
 import pytest
+import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
@@ -180,6 +181,25 @@ def test_terrain_mismatches_warn(runs, tmp_path, capsys):
     with open(tmp_path / "mixed" / "eval.csv", newline="") as f:
         assert {(r["method"], r["terrain"], r["epsilon"]) for r in csv.DictReader(f)} == {
             ("cncp", "flat", f"{e}") for e in DEFAULT_EPSILONS} | {("ppo", "rough", "")}
+
+
+def test_a_rough_field_too_small_for_an_episode_is_refused_but_never_held_against_a_flat_run(tmp_path, capsys):
+    """A run keeps the rough-ground settings of its day (here the 40 m field, before the field held a
+    whole episode); only a run trained on rough ground used them."""
+    from quietpaw.sim.terrain import TerrainConfig
+
+    def saved_with_the_old_field(run_dir):
+        ckpt = torch.load(run_dir / "last.pt", weights_only=False)
+        ckpt["config"]["env"]["rough"]["size_m"] = 40.0
+        torch.save(ckpt, run_dir / "last.pt")
+        return run_dir
+
+    flat = saved_with_the_old_field(train(tmp_path, "ppo", "flat"))
+    (plan,), _ = plan_runs([flat], GridConfig(terrain="rough", physics_threads=1))
+    assert plan.env.terrain == "rough" and plan.env.rough == TerrainConfig()
+    rough = saved_with_the_old_field(train(tmp_path, "ppo", "rough"))
+    assert main(["eval", str(rough), "--out", str(tmp_path / "e"), *FAST]) == 2
+    assert "rough.size_m = 40 m: too small" in capsys.readouterr().err
 
 
 def test_unknown_method_and_missing_checkpoint_name_the_run(runs, tmp_path):
