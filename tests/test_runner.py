@@ -18,7 +18,7 @@ from quietpaw.config import ConfigError, from_dict, load_json, to_dict
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from quietpaw.learn.config import NetworkConfig, TrainConfig, make_train_config
 from quietpaw.learn.policy import load_policy
-from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock
+from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock, read_metrics
 from quietpaw.learn.trainer import METRICS, learner_device
 from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale, gait_term_scales
 
@@ -208,7 +208,7 @@ def test_resume_rewrites_an_older_metrics_csv_in_todays_columns(tmp_path):
     with open(path, "w") as f:
         f.write(",".join(old) + "\n" + "\n".join(",".join([str(k)] + ["0.5"] * (len(old) - 1)) for k in (1, 2, 3))
                 + "\n")
-    log = MetricsLog(path, keep_through=2)
+    log = MetricsLog(path, read_metrics(path, path.read_bytes(), 2, 192, 1.0)[0])
     log.append({c: 0.25 for c in COLUMNS} | {"iteration": 3})
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -217,7 +217,7 @@ def test_resume_rewrites_an_older_metrics_csv_in_todays_columns(tmp_path):
     with open(path, "w") as f:
         f.write("iteration,kl,made_up\n1,0.5,0\n")
     with pytest.raises(ConfigError, match="unexpected columns"):
-        MetricsLog(path, keep_through=1)
+        read_metrics(path, path.read_bytes(), 1, 192, 1.0)
 
 
 def test_metrics_are_declared_once_and_logged(trained):
@@ -343,9 +343,17 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
     Runner.create(make_train_config("cncp", iterations=3, probe=probe, **SMALL), run_dir).learn(progress=False)
     last, best = load_checkpoint(run_dir / "last.pt"), load_checkpoint(run_dir / "best.pt")
     p = last["probe"]
-    assert last["score"] == pytest.approx(p["probe_tracking_error"] + p["probe_violation"] + p["probe_fall_rate"])
+    # a conditioned method is scored on its knob: failed gates first, then the knob's width in dB(A)
+    failed = sum(p[g] == 0.0 for g in ("probe_gate_falls", "probe_gate_tracking", "probe_gate_monotone"))
+    assert last["score"] == pytest.approx(100.0 * failed - p["probe_knob_db"])
+    assert p["probe_knob_db"] == pytest.approx(min(p["probe_knob_mjx_db"], p["probe_knob_cone_db"] + 2.0))
+    # probe.csv: every checkpoint's probe, in the order they were taken, the last one as last.pt holds it
+    with open(run_dir / "probe.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert float(rows[-1]["probe_score"]) == pytest.approx(last["score"], rel=1e-5)
     # the probe of the best checkpoint is the lowest of all; a re-probe of it gives the same score
-    assert best["score"] == last["best_score"] <= last["score"]
+    assert best["score"] == last["best_score"] == pytest.approx(min(float(r["probe_score"]) for r in rows), rel=1e-5)
     from quietpaw.evaluate.probe import probe as run_probe
 
     assert run_probe(load_policy(run_dir / "best.pt"), probe, physics_threads=1)["probe_score"] == pytest.approx(

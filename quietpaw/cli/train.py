@@ -128,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--resume: options differ from the saved run in {run_dir}: {', '.join(differ)}")
         try:
             learner_device(runner.cfg.device)  # the saved device, unless --device changed it
+            check_memory(runner.cfg.num_envs)  # decided before setup() touches a file
         except ValueError:
             runner.close()
             raise
@@ -138,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = train_config(args)
         run_dir = args.run_dir or default_run_dir(cfg.method, cfg.terrain, cfg.seed, cfg.epsilon, cfg.cost_weight)
         check_output_dir(run_dir, "run directory")
-        check_memory(cfg.num_envs)  # before Runner.create, which --force lets delete the old run
-        runner = Runner.create(cfg, run_dir, force=args.force)
+        check_memory(cfg.num_envs)
+        runner = Runner.create(cfg, run_dir, force=args.force)  # decides; its files change only in learn()
     print(f"{run_dir}: {compact(runner.cfg)} (in full: {run_dir}/config.json)")
     with StopSignals() as stop:  # SIGINT / SIGTERM: finish the iteration, checkpoint it, stop
         metrics = runner.learn(progress=not args.no_progress, logger=args.logger, video=video, stop=stop)

@@ -145,6 +145,9 @@ class NetworkConfig:
         _positive_int("network.sf_dim", self.sf_dim)
 
 
+PROBE_MAX_S = 60.0  # longest probe episode (s): 10x the default, and still minutes per checkpoint on a CPU
+
+
 @dataclass
 class ProbeConfig:
     """The fixed evaluation that decides best.pt (`quietpaw.evaluate.probe`): one episode per
@@ -167,6 +170,8 @@ class ProbeConfig:
         _require(len(self.speeds) > 0 and all(math.isfinite(v) and 0 < v <= 3 for v in self.speeds),
                  "probe.speeds", self.speeds, "a non-empty list of speeds in (0, 3] m/s")
         _positive("probe.duration_s", self.duration_s)
+        _require(self.duration_s <= PROBE_MAX_S, "probe.duration_s", self.duration_s,
+                 f"at most {PROBE_MAX_S:g} s (the probe runs at every checkpoint)")
         _require(math.isfinite(self.settle_s) and 0 <= self.settle_s < self.duration_s, "probe.settle_s",
                  self.settle_s, f"a time in [0, duration_s = {self.duration_s}) s")
         _require(isinstance(self.seed, int) and self.seed >= 0, "probe.seed", self.seed, "an integer >= 0")

@@ -38,6 +38,7 @@ import copy
 import csv
 import fcntl
 import io
+import json
 import math
 import os
 import shutil
@@ -49,7 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quietpaw.config import TEMP_SUFFIX, ConfigError, atomic_write_bytes, from_dict, load_json, save_json, to_dict
+from quietpaw.config import (TEMP_SUFFIX, ConfigError, atomic_write_bytes, flatten, from_dict, load_json, save_json,
+                             to_dict)
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.loggers import TENSORBOARD_DIR, WANDB_DIR, Logger, make_logger
@@ -57,7 +59,12 @@ from quietpaw.learn.trainer import METRICS, Trainer
 from quietpaw.learn.videos import VIDEO_DIR, ClipDone, ClipWorker, VideoConfig
 
 COLUMNS = ("iteration", "env_steps", "wall_s", *METRICS)
-RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", TENSORBOARD_DIR, WANDB_DIR, VIDEO_DIR)
+PROBE_FILE = "probe.csv"  # the probe's history, one row per checkpoint (`write_probe_csv`)
+RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", PROBE_FILE, TENSORBOARD_DIR, WANDB_DIR,
+             VIDEO_DIR)
+POLICY_FILES = ("policy.pt", "policy.json", "policy.onnx")  # an exported or shipped policy, never a run
+# Fields a resume may change (`Runner.resume`); config.json may differ from last.pt's config in these only.
+RESUME_CHANGES = ("iterations", "torch_threads", "physics_threads", "checkpoint_interval", "device")
 CLIP_TAG = "video/policy"  # the logger's name of the clips
 LOCK_FILE = ".lock"
 
@@ -144,27 +151,56 @@ def env_seed(seed: int, iteration: int) -> int:
 class MetricsLog:
     """metrics.csv: a header, then one row per completed iteration."""
 
-    def __init__(self, path: Path, keep_through: int | None) -> None:
-        """Start a new file, or (keep_through = k) keep the rows of iterations 1..k of the existing one.
-        Kept rows are rewritten in today's `COLUMNS`: a file from before a column was added gets it empty."""
+    def __init__(self, path: Path, rows: list[str]) -> None:
+        """Start the file with `rows` (CSV lines of `COLUMNS`, from `read_metrics`; none for a new run)."""
         self.path = path
-        rows: list[str] = []
-        if keep_through is not None and path.exists():
-            with open(path, newline="") as f:
-                reader = csv.reader(f)
-                header = next(reader, None) or list(COLUMNS)
-                unknown = [c for c in header if c not in COLUMNS]
-                if unknown or header[0] != COLUMNS[0]:
-                    raise ConfigError(f"{path}: unexpected columns {header}; expected {list(COLUMNS)}")
-                for row in reader:
-                    if len(row) == len(header) and row[0].isdigit() and int(row[0]) <= keep_through:
-                        values = dict(zip(header, row))
-                        rows.append(_csv_line([values.get(c, "") for c in COLUMNS]))
         atomic_write_bytes(path, (_csv_line(COLUMNS) + "".join(rows)).encode())
 
     def append(self, metrics: dict[str, float]) -> None:
         with open(self.path, "a", newline="") as f:
             f.write(_csv_line([_fmt(metrics[c]) for c in COLUMNS]))
+
+
+def read_metrics(path: Path, data: bytes | None, keep_through: int, steps_per_iteration: int,
+                 wall_s: float) -> tuple[list[str], list[int]]:
+    """The rows of iterations 1..keep_through of metrics.csv (`data`, its bytes; None: no file), in
+    today's `COLUMNS` (a file from before a column was added gets it empty), and the iterations whose
+    rows were damaged (cut, not numbers, the wrong width) or missing: those are rebuilt from what the
+    checkpoint knows (the iteration, its samples, and at keep_through its wall time; the rest nan), so
+    a resume never leaves a gap. ConfigError for a file that is not a metrics.csv. Touches nothing."""
+    kept: dict[int, str] = {}
+    if data is not None:
+        try:
+            text = data.decode()
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{path}: not UTF-8 text at byte {exc.start}; expected the run's metrics.csv "
+                              f"(move it away to resume without its rows)") from None
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader, None) or list(COLUMNS)
+        unknown = [c for c in header if c not in COLUMNS]
+        if unknown or header[0] != COLUMNS[0]:
+            raise ConfigError(f"{path}: unexpected columns {header}; expected {list(COLUMNS)}")
+        for row in reader:
+            if len(row) != len(header) or not row[0].isdigit() or not _numbers(row[1:]):
+                continue
+            iteration = int(row[0])
+            if 1 <= iteration <= keep_through and iteration not in kept:
+                values = dict(zip(header, row))
+                kept[iteration] = _csv_line([values.get(c, "") for c in COLUMNS])
+    missing = [k for k in range(1, keep_through + 1) if k not in kept]
+    for k in missing:
+        known = {"iteration": k, "env_steps": k * steps_per_iteration, "wall_s": wall_s if k == keep_through
+                 else math.nan}
+        kept[k] = _csv_line([_fmt(known.get(c, math.nan)) for c in COLUMNS])
+    return [kept[k] for k in sorted(kept)], missing
+
+
+def _numbers(values: list[str]) -> bool:
+    try:
+        [float(v) for v in values if v != ""]
+    except ValueError:
+        return False
+    return True
 
 
 def _csv_line(values) -> str:
@@ -183,17 +219,26 @@ class Runner:
     """Trains `cfg` into `run_dir`; build with `Runner.create` (new run) or `Runner.resume`."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, checkpoint: dict | None, lock: RunLock,
-                 restarted: bool = False, forked: bool = False) -> None:
-        """Use `create` or `resume`, which take `lock`. `restarted`: a resume found no checkpoint and
-        started the run over; `forked`: `checkpoint` is `cfg.init_from`'s, not the run's own."""
+                 restarted: bool = False, forked: bool = False, start_over: bool = False,
+                 metrics: bytes | None = None) -> None:
+        """Use `create` or `resume`, which take `lock` and decide; nothing in `run_dir` changes before
+        `setup`. `restarted`: a resume found no checkpoint and starts the run over; `forked`: `checkpoint`
+        is `cfg.init_from`'s, not the run's own; `start_over`: `setup` first empties the run directory;
+        `metrics`: the bytes of the metrics.csv whose rows up to the checkpoint the run keeps (read now,
+        so a fine-tuning run into its own source's directory keeps them)."""
         self.cfg, self.run_dir, self.checkpoint, self.lock = cfg, Path(run_dir), checkpoint, lock
         self.restarted = restarted
         self.start_iteration = int(checkpoint["iteration"]) if checkpoint else 0
         self.forked = forked
+        self.start_over = start_over
+        self.rows, self.repaired = ([], []) if checkpoint is None or (forked and metrics is None) else read_metrics(
+            self.run_dir / "metrics.csv", metrics, self.start_iteration, cfg.num_envs * cfg.ppo.num_steps,
+            float(checkpoint["wall_s"]))
         self.env = None
         self.trainer: Trainer | None = None
         self.log: MetricsLog | None = None
         self.wall_before, self.best_score = 0.0, math.inf
+        self.probe_history: list[dict[str, float]] = []  # one probe per checkpoint, probe.csv
 
     @classmethod
     def create(cls, cfg: TrainConfig, run_dir: str | Path, force: bool = False) -> Runner:
@@ -201,18 +246,20 @@ class Runner:
         run_dir = Path(run_dir)
         if run_dir.exists() and not run_dir.is_dir():
             raise ConfigError(f"run directory {run_dir} is an existing file; expected a directory")
+        check_not_a_policy(run_dir)
         lock = RunLock(run_dir)
-        present = [name for name in RUN_FILES if (run_dir / name).exists()]
-        if present and not force:
-            lock.release()
-            raise FileExistsError(f"run directory {run_dir} already holds a run ({', '.join(present)}); "
-                                  "use --resume to continue it or --force to start over")
         try:
-            source = _start_over(cfg, run_dir)
+            present = [name for name in RUN_FILES if (run_dir / name).exists()]
+            if present and not force:
+                raise FileExistsError(f"run directory {run_dir} already holds a run ({', '.join(present)}); "
+                                      "use --resume to continue it or --force to start over")
+            if present:
+                _check_is_run(run_dir, present)
+            source, metrics = _init_checkpoint(cfg)
+            return cls(cfg, run_dir, source, lock, forked=source is not None, start_over=True, metrics=metrics)
         except BaseException:
             lock.release()
             raise
-        return cls(cfg, run_dir, source, lock, forked=source is not None)
 
     @classmethod
     def resume(cls, run_dir: str | Path, iterations: int | None = None, torch_threads: int | None = None,
@@ -227,6 +274,7 @@ class Runner:
                                     f"without --resume")
         if not run_dir.is_dir():
             raise missing
+        check_not_a_policy(run_dir)
         lock = RunLock(run_dir)  # first: a run another process is writing is named as such
         try:
             if not ((run_dir / "last.pt").exists() or (run_dir / "config.json").is_file()):
@@ -235,14 +283,18 @@ class Runner:
                        "checkpoint_interval": checkpoint_interval, "device": device}
             changes = {k: v for k, v in changes.items() if v is not None}
             if not (run_dir / "last.pt").exists():
-                cfg = from_dict(TrainConfig, {**load_json(run_dir / "config.json"), **changes})
-                source = _start_over(cfg, run_dir)
-                return cls(cfg, run_dir, source, lock, restarted=True, forked=source is not None)
+                cfg = from_dict(TrainConfig, {**_saved_config(run_dir / "config.json"), **changes})
+                source, metrics = _init_checkpoint(cfg)
+                return cls(cfg, run_dir, source, lock, restarted=True, forked=source is not None, start_over=True,
+                           metrics=metrics)
             checkpoint = load_checkpoint(run_dir / "last.pt")
             if iterations is not None and iterations < checkpoint["iteration"]:
                 raise ConfigError(f"iterations = {iterations}: expected at least the checkpointed "
                                   f"iteration {checkpoint['iteration']} of {run_dir / 'last.pt'}")
-            return cls(from_dict(TrainConfig, {**checkpoint["config"], **changes}), run_dir, checkpoint, lock)
+            _check_unedited(run_dir / "config.json", checkpoint["config"])
+            metrics = run_dir / "metrics.csv"
+            return cls(from_dict(TrainConfig, {**checkpoint["config"], **changes}), run_dir, checkpoint, lock,
+                       metrics=metrics.read_bytes() if metrics.is_file() else None)
         except BaseException:
             lock.release()
             raise
@@ -256,8 +308,15 @@ class Runner:
             return self.trainer
         cfg, ckpt, start = self.cfg, self.checkpoint, self.start_iteration
         try:
+            if self.start_over:
+                _remove_run_files(self.run_dir)
+                self.start_over = False
             save_json(self.run_dir / "config.json", cfg)
-            self.log = MetricsLog(self.run_dir / "metrics.csv", start if ckpt else None)
+            self.log = MetricsLog(self.run_dir / "metrics.csv", self.rows)
+            if self.repaired:
+                print(f"{self.log.path}: the rows of iteration(s) {_ranges(self.repaired)} were damaged or missing; "
+                      f"rebuilt from the checkpoint (iteration and samples, the wall time at {start}; the rest "
+                      f"nan)", file=sys.stderr)
             self.env = Go2Env(cfg.env, cfg.num_envs, seed=env_seed(cfg.seed, start), num_threads=cfg.physics_threads)
             self.trainer = Trainer(cfg, self.env)
         except BaseException:
@@ -271,6 +330,7 @@ class Runner:
                 raise
             self.wall_before = ckpt["wall_s"]
             self.best_score = math.inf if self.forked else ckpt["best_score"]
+            self.probe_history = [] if self.forked else list(ckpt.get("probe_history", []))
         return self.trainer
 
     def close(self) -> None:
@@ -371,22 +431,34 @@ class Runner:
         if sink is not None:
             sink.scalars({f"probe/{name.removeprefix('probe_')}": value for name, value in probed.items()},
                            iteration)
+        self.probe_history.append({"iteration": iteration, "env_steps": iteration * self.cfg.num_envs *
+                                   self.cfg.ppo.num_steps, **probed})
         payload = {"iteration": iteration, "config": to_dict(self.cfg), "method": self.cfg.method,
                    "num_obs": env.num_obs, "num_critic_obs": env.num_critic_obs, "num_actions": env.num_actions,
                    "obs_layout": list(env.obs_layout), "dt": env.dt, "trainer": self.trainer.state_dict(),
                    "wall_s": wall_s, "score": current, "best_score": min(self.best_score, current),
-                   "probe": probed}
+                   "probe": probed, "probe_history": self.probe_history}
         if current < self.best_score:
             self.best_score = current
             save_checkpoint(self.run_dir / "best.pt", payload)
         save_checkpoint(self.run_dir / "last.pt", payload)
+        write_probe_csv(self.run_dir / PROBE_FILE, self.probe_history)
 
 
-def _init_checkpoint(cfg: TrainConfig) -> dict | None:
-    """The checkpoint `cfg.init_from` names (None for a run from scratch), checked against `cfg`: the same
-    method and number of environments (one multiplier each), and more iterations than it already has."""
+def write_probe_csv(path: Path, history: list[dict[str, float]]) -> None:
+    """probe.csv: one row per checkpoint's probe (`quietpaw.evaluate.probe`), rewritten whole and atomically
+    from the history the checkpoint holds, so it always agrees with last.pt."""
+    columns = list(dict.fromkeys(name for row in history for name in row))
+    body = "".join(_csv_line([_fmt(row.get(c, math.nan)) for c in columns]) for row in history)
+    atomic_write_bytes(path, (_csv_line(columns) + body).encode())
+
+
+def _init_checkpoint(cfg: TrainConfig) -> tuple[dict | None, bytes | None]:
+    """The checkpoint `cfg.init_from` names and its run's metrics.csv bytes (None, None for a run from
+    scratch; no bytes where the checkpoint lies outside a run directory), checked against `cfg`: the
+    same method and number of environments (one multiplier each), and more iterations than it has."""
     if not cfg.init_from:
-        return None
+        return None, None
     checkpoint = load_checkpoint(cfg.init_from)
     saved = checkpoint["config"]
     for name in ("method", "num_envs"):
@@ -396,19 +468,74 @@ def _init_checkpoint(cfg: TrainConfig) -> dict | None:
     if cfg.iterations <= checkpoint["iteration"]:
         raise ConfigError(f"iterations = {cfg.iterations}: expected more than the iteration "
                           f"{checkpoint['iteration']} that init_from {cfg.init_from} starts at")
-    return checkpoint
-
-
-def _start_over(cfg: TrainConfig, run_dir: Path) -> dict | None:
-    """Empty `run_dir` of run files for a run of `cfg` from its start; a fine-tuning run gets its source run's
-    metrics.csv (`MetricsLog` keeps the rows up to the checkpoint's iteration; none when the checkpoint lies
-    outside a run directory). Returns the `init_from` checkpoint, or None."""
-    source = _init_checkpoint(cfg)
-    _remove_run_files(run_dir)
     metrics = Path(cfg.init_from).parent / "metrics.csv"
-    if source is not None and metrics.is_file():
-        atomic_write_bytes(run_dir / "metrics.csv", metrics.read_bytes())
-    return source
+    return checkpoint, metrics.read_bytes() if metrics.is_file() else None
+
+
+def check_not_a_policy(directory: Path) -> None:
+    """ConfigError if `directory` holds an exported or shipped policy (`POLICY_FILES`): never a run."""
+    held = [name for name in POLICY_FILES if (directory / name).exists()]
+    if held:
+        raise ConfigError(f"run directory {directory} holds a policy ({', '.join(held)}), not a training run; "
+                          f"train into another --run-dir (--init-from {directory / 'policy.pt'} fine-tunes it)"
+                          if "policy.pt" in held else
+                          f"run directory {directory} holds a policy ({', '.join(held)}), not a training run; "
+                          f"train into another --run-dir")
+
+
+def _check_is_run(run_dir: Path, present: list[str]) -> None:
+    """ConfigError unless `run_dir`, which holds `present` run files, is a run of this tool (a last.pt, or
+    a config.json that is a training config): what --force may delete."""
+    if (run_dir / "last.pt").is_file():
+        return
+    try:
+        _saved_config(run_dir / "config.json")
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"run directory {run_dir} holds {', '.join(present)} but is not a run of quietpaw train "
+                          f"({exc}); --force deletes only a run's files: choose another --run-dir") from None
+
+
+def _saved_config(path: Path) -> dict:
+    """config.json of a run as a dict, checked to be a training config; ConfigError naming the file."""
+    try:
+        data = load_json(path)
+        from_dict(TrainConfig, data)
+    except FileNotFoundError:
+        raise ConfigError(f"{path} does not exist; expected the run's config.json") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text at byte {exc.start}; expected the run's config.json") from None
+    except ValueError as exc:  # json.JSONDecodeError, ConfigError
+        raise ConfigError(f"{path}: {' '.join(str(exc).split())}; expected the run's config.json") from None
+    return data
+
+
+def _check_unedited(path: Path, saved: dict) -> None:
+    """ConfigError listing the differences if config.json says other than the checkpoint's config (a
+    hand edit a resume would otherwise overwrite); the fields a resume may change (`RESUME_CHANGES`) and a
+    missing file are fine."""
+    if not path.exists():
+        return
+    flat = lambda data: flatten(to_dict(from_dict(TrainConfig, data)))  # noqa: E731
+    file, checkpoint = flat(_saved_config(path)), flat(saved)
+    differ = [f"{k} ({json.dumps(file.get(k))} in the file, {json.dumps(checkpoint.get(k))} in last.pt)"
+              for k in sorted(set(file) | set(checkpoint))
+              if k not in RESUME_CHANGES and file.get(k) != checkpoint.get(k)]
+    if differ:
+        shown = ", ".join(differ[:4]) + (f" and {len(differ) - 4} more" if len(differ) > 4 else "")
+        raise ConfigError(f"{path} was edited after last.pt was written: {shown}; --resume continues last.pt's "
+                          f"config: undo the edit, or start a new run from the file with --config {path} "
+                          f"--run-dir NEW")
+
+
+def _ranges(numbers: list[int]) -> str:
+    """1, 2, 3, 5 as '1-3, 5'."""
+    spans: list[list[int]] = []
+    for n in numbers:
+        if spans and n == spans[-1][1] + 1:
+            spans[-1][1] = n
+        else:
+            spans.append([n, n])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)
 
 
 def _remove_run_files(run_dir: Path) -> None:
