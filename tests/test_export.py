@@ -157,11 +157,11 @@ def test_a_refused_export_leaves_the_previous_export_intact(runs, tmp_path, monk
     before = {name: (out / name).read_bytes() for name in ("policy.onnx", "policy.json", "README.md")}
     monkeypatch.setattr(export_mod, "EXPORT_TOLERANCE", -1.0)  # every comparison now fails verification
     with pytest.raises(ContractError, match="not trustworthy and was not written"):
-        export_run(runs["rc"], out, checkpoint="last")
+        export_run(runs["rc"], out, checkpoint="last", force=True)
     assert {name: (out / name).read_bytes() for name in before} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exported"]  # no staging directory left behind
     monkeypatch.undo()
-    export_run(runs["rc"], out, checkpoint="last")  # a good export replaces it
+    export_run(runs["rc"], out, checkpoint="last", force=True)  # a good export replaces it
     assert (out / "policy.json").read_bytes() != before["policy.json"] and (out / "README.md").read_text() == "kept\n"
 
 

@@ -74,7 +74,7 @@ def _check_paths(args: argparse.Namespace) -> None:
     """Input files that are folders or not what their name says, and unwritable outputs, before any work."""
     import zipfile
 
-    from quietpaw.config import check_output_file
+    from quietpaw.outputs import Output, check_outputs
 
     for option, path in (("RECORDING", args.recording), ("--background", args.background),
                          ("--calibration-tone", args.calibration_tone)):
@@ -85,9 +85,9 @@ def _check_paths(args: argparse.Namespace) -> None:
             and not zipfile.is_zipfile(args.recording):
         raise ValueError(f"RECORDING {args.recording} is not a .npz archive (numpy.savez); expected the contact "
                          f"log of a simulated rollout")
-    for option, path in (("--plot", args.plot), ("--simulate", args.simulate)):
-        if path is not None:
-            check_output_file(path, option)
+    check_outputs([Output("--plot", args.plot), Output("--simulate", args.simulate)],
+                  [("RECORDING", args.recording), ("--background", args.background),
+                   ("--calibration-tone", args.calibration_tone)])
 
 
 def add_calibration_arguments(p: argparse.ArgumentParser) -> None:

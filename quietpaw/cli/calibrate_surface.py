@@ -34,12 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from quietpaw.config import check_output_file, to_dict
-    from quietpaw.deploy.contract import load_exported
+    from quietpaw.config import to_dict
+    from quietpaw.deploy.contract import load_exported, policy_reads
+    from quietpaw.outputs import Output, check_outputs
     from quietpaw.deploy.sim2sim import Sim2SimConfig
     from quietpaw.deploy.surface_sweep import SweepConfig, calibrate_surface
 
-    check_output_file(args.out, "--out")
+    check_outputs([Output("--out", args.out)], *policy_reads(args.dir))
     cfg = SweepConfig(tuple(args.epsilons), tuple(args.speeds), args.measure)  # the grid and --measure first
     cfg = replace(cfg, base=Sim2SimConfig(scene=args.scene, physics_dt=args.physics_dt, settle_s=args.settle,
                                           duration_s=args.settle + args.db_window + args.measure,

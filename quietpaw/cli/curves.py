@@ -17,13 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _curves(args: argparse.Namespace) -> int:
-    from quietpaw.config import check_output_file
     from quietpaw.learn.curves import plot_curves
+    from quietpaw.outputs import Output, check_outputs
 
     if args.smooth < 1:
         raise ValueError(f"--smooth {args.smooth}: expected a window of at least 1 iteration")
     if Path(args.out).suffix.lower() not in IMAGE_SUFFIXES:
         raise ValueError(f"--out {args.out}: expected an image file name ending in {', '.join(IMAGE_SUFFIXES)}")
-    check_output_file(args.out, "--out")
+    check_outputs([Output("--out", args.out)], read_dirs=[("run", run) for run in args.runs])
     print(plot_curves(args.runs, args.out, args.smooth))
     return 0

@@ -43,13 +43,18 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from quietpaw.cli.eval import check_speeds
-    from quietpaw.config import check_output_dir
+    from pathlib import Path
+
     from quietpaw.demo.clip import ClipConfig
-    from quietpaw.demo.runner import DemoConfig, run_demo
+    from quietpaw.demo.runner import SUMMARY_NAME, TABLE_NAME, DemoConfig, run_demo
+    from quietpaw.outputs import Output, check_outputs
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
-    check_output_dir(args.out, "--out")  # before the rollouts, not after
+    policy = Path(args.policy)
+    check_outputs([Output("--out", args.out, directory=True, names=(TABLE_NAME, SUMMARY_NAME))],  # before the rollouts
+                  [("--policy", args.policy if policy.is_file() else None)],
+                  [("policy", args.policy if policy.is_dir() else None)])
     check_speeds("--speeds", args.speeds or ())
     check_speeds("--video-vx", () if args.video_vx is None else (args.video_vx,))
     torch.set_num_threads(args.torch_threads)

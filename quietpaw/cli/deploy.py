@@ -42,16 +42,22 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from quietpaw.config import check_output_file
+    from pathlib import Path
+
+    from quietpaw.deploy.contract import policy_reads
     from quietpaw.deploy.go2_bridge import BridgeConfig, BridgeError, run_deploy
+    from quietpaw.outputs import Output, check_outputs
     from quietpaw.deploy.safety import SafetyConfig
 
     governor, floor = governor_options(args)
     cfg = BridgeConfig(interface=args.interface, domain_id=args.domain_id, epsilon=args.epsilon, vx=args.vx,
                        max_vx=args.max_vx, duration_s=args.duration, stand_down_s=args.stand_down,
                        safety=SafetyConfig(ramp_s=args.ramp), governor=governor, floor_calibration=floor)
-    if args.log:
-        check_output_file(args.log, "--log")  # before the robot moves, not after the run
+    inputs, directories = policy_reads(args.dir)
+    mic_file = args.mic if args.mic is not None and Path(args.mic).is_file() else None
+    check_outputs([Output("--log", args.log), Output("--plot", args.plot)],  # before the robot moves
+                  [*inputs, ("--floor-calibration", args.floor_calibration), ("--mic", mic_file),
+                   ("--calibration-tone", args.calibration_tone)], directories)
     mic = _microphone(args)
     try:
         result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard, mic=mic)

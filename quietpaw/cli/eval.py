@@ -53,12 +53,13 @@ def check_speeds(option: str, speeds) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from quietpaw.config import check_output_dir
-    from quietpaw.evaluate.rollout_grid import DEFAULT_SPEEDS, GridConfig, evaluate_runs
+    from quietpaw.evaluate.rollout_grid import CSV_NAME, DEFAULT_SPEEDS, SUMMARY_NAME, GridConfig, evaluate_runs
+    from quietpaw.outputs import Output, check_outputs
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
-    check_output_dir(args.out, "--out")  # before the grid runs, not after
+    check_outputs([Output("--out", args.out, directory=True, names=(CSV_NAME, SUMMARY_NAME))],  # before the grid
+                  read_dirs=[("run", run) for run in args.runs])
     check_speeds("--speeds", args.speeds or ())
     torch.set_num_threads(args.torch_threads)
     grid = GridConfig(

@@ -15,6 +15,8 @@ def register(subparsers) -> None:
     p.add_argument("--checkpoint", default="best", metavar="best|last|PATH",
                    help="which checkpoint: best (default), last, or a .pt file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--force", action="store_true",
+                   help="replace an export of another policy (other method, checkpoint or iteration) in DIR")
     p.set_defaults(func=run)
 
 
@@ -24,6 +26,6 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.deploy.export import export_run
 
     torch.set_num_threads(1)
-    result = export_run(args.run, args.out, args.checkpoint)
+    result = export_run(args.run, args.out, args.checkpoint, force=args.force)
     print(f"{result.onnx_path}, {result.json_path}: onnxruntime matches torch to {result.max_abs_error:.2g}")
     return 0

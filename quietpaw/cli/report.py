@@ -22,13 +22,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.config import check_output_dir
-    from quietpaw.evaluate.report import write_report
+    from quietpaw.evaluate.report import CSV_NAME, REPORT_NAME, write_report
+    from quietpaw.outputs import Output, check_outputs
 
     for name, value in (("--ref-cost", args.ref_cost), ("--ref-tracking", args.ref_tracking)):
         if not 0 < value < float("inf"):
             raise ValueError(f"{name} {value}: expected a reference point > 0 (the hypervolume's worst corner)")
-    check_output_dir(args.out, "--out")
+    check_outputs([Output("--out", args.out, directory=True, names=(REPORT_NAME, CSV_NAME))],
+                  read_dirs=[("evaluation", d) for d in args.eval_dirs])
     path = write_report(args.eval_dirs, args.out, ref=(args.ref_cost, args.ref_tracking))
     print(f"wrote {path}")
     return 0

@@ -40,14 +40,16 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.config import atomic_write_bytes, check_output_file
+    from quietpaw.config import atomic_write_bytes
     from quietpaw.deploy import sim2sim as s2s
-    from quietpaw.deploy.contract import load_exported
+    from quietpaw.deploy.contract import load_exported, policy_reads
+    from quietpaw.outputs import Output, check_outputs
 
-    if args.compare and args.report:  # output paths first: a bad one must not cost the run
-        check_output_file(args.report, "--report")
-    elif not args.compare:
-        check_output_file(args.csv, "--csv")
+    # output paths first, never on an input: a bad one must not cost the run, nor overwrite the policy
+    check_outputs([Output("--report", args.report if args.compare else None),
+                   Output("--csv", None if args.compare else args.csv), Output("--plot", args.plot)],
+                  [*policy_reads(args.dir)[0], ("--floor-calibration", args.floor_calibration)],
+                  policy_reads(args.dir)[1])
     governor, floor = governor_options(args)
     if args.compare and (governor is not None or args.plot):
         raise ValueError("--db-target and --plot do not apply to --compare")

@@ -287,6 +287,15 @@ def exported_paths(target: str | os.PathLike) -> tuple[Path, Path]:
     return target / ONNX_FILE, target / JSON_FILE
 
 
+def policy_reads(target: str | os.PathLike) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+    """What a command reading the exported policy `target` reads, for `quietpaw.outputs.check_outputs`:
+    (input files, directories): a directory, or a lone .onnx file and the policy.json beside it."""
+    onnx_path, json_path = exported_paths(target)
+    if Path(target).is_dir():
+        return [], [("policy directory", Path(target))]
+    return [("policy", onnx_path), ("policy", json_path)], []
+
+
 def onnx_contract(onnx_path: Path) -> dict | None:
     """The contract fields the export wrote into the ONNX file's metadata_props (each a JSON value),
     None for an ONNX file without them. Reads the model's metadata only (onnx, no session)."""

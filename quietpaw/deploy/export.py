@@ -23,10 +23,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from quietpaw.config import atomic_write_bytes, check_output_dir, save_json, to_dict
+from quietpaw.config import atomic_write_bytes, save_json, to_dict
 from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, go2_joint_limits, load_exported,
                                      validate_metadata)
 from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
+from quietpaw.outputs import Output, check_outputs
 from quietpaw.sim import go2
 from quietpaw.task import gait
 from quietpaw.task.commands import COMMAND_NAMES, PHASE, OFFSET, BOUND, FREQ
@@ -135,18 +136,22 @@ def random_observations(policy: LoadedPolicy, n: int, seed: int = 0) -> tuple[to
     return obs.float(), torch.rand(n, 1, generator=g)
 
 
-def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportResult:
+def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike, force: bool = False) -> ExportResult:
     """Write OUT/policy.onnx and OUT/policy.json, after checking them: both are written into a temporary
     directory next to OUT, reloaded there through the contract and compared with the torch policy
     (ContractError above EXPORT_TOLERANCE); only then do they replace OUT's files (policy.json last).
-    A refused export leaves a previous one in OUT untouched; other files in OUT are kept."""
+    A refused export leaves a previous one in OUT untouched; other files in OUT are kept. An export of
+    another policy in OUT (`check_replaces`) is replaced only with `force`."""
     out_dir = Path(out_dir)
-    check_output_dir(out_dir, "export directory")
+    check_outputs([Output("export directory", out_dir, directory=True, names=(ONNX_FILE, JSON_FILE))],
+                  [("checkpoint", policy.path)])
+    metadata = policy_metadata(policy)
+    if not force:
+        check_replaces(out_dir, metadata)
     graph = ExportGraph(policy).eval()
     for name, value in graph.state_dict().items():
         if value.is_floating_point() and not torch.isfinite(value).all():
             raise ContractError(f"checkpoint {policy.path} has non-finite values in {name}; refusing to export")
-    metadata = policy_metadata(policy)
     validate_metadata(metadata, "generated metadata")
     copies = policy.conditioning.actor_copies
     obs, eps = random_observations(policy, 256)
@@ -177,6 +182,25 @@ def export_policy(policy: LoadedPolicy, out_dir: str | os.PathLike) -> ExportRes
     return ExportResult(out_dir / ONNX_FILE, out_dir / JSON_FILE, error)
 
 
+def check_replaces(out_dir: Path, metadata: dict) -> None:
+    """ContractError if `out_dir` holds an export that is not of the same policy as `metadata` (the same
+    method, checkpoint name and iteration), or files of one that cannot be read as such: another
+    policy's export is replaced only with --force."""
+    present = [name for name in (ONNX_FILE, JSON_FILE) if (out_dir / name).exists()]
+    if not present:
+        return
+    new = f"{metadata['method']} ({metadata['source']['checkpoint']}, iteration {metadata['source']['iteration']})"
+    try:
+        old = json.loads((out_dir / JSON_FILE).read_text())
+        same = all(old.get(k) == metadata[k] for k in ("method", "source"))
+        held = f"{old['method']} ({old['source']['checkpoint']}, iteration {old['source']['iteration']})"
+    except (OSError, ValueError, KeyError, TypeError):
+        same, held = False, f"{', '.join(present)} of an unreadable export"
+    if not same:
+        raise ContractError(f"export directory {out_dir} holds the export of another policy, {held}; this one "
+                            f"is {new}: use --force to replace it, or another --out")
+
+
 def with_metadata(onnx_bytes: bytes, metadata: dict) -> bytes:
     """The ONNX model with every contract field in its metadata_props (key: the field, value: its
     JSON), so a lone policy.onnx describes itself, as Isaac Lab and mjlab exports do."""
@@ -190,6 +214,11 @@ def with_metadata(onnx_bytes: bytes, metadata: dict) -> bytes:
     return model.SerializeToString()
 
 
-def export_run(run: str | os.PathLike, out_dir: str | os.PathLike, checkpoint: str = "best") -> ExportResult:
-    """Export checkpoint `checkpoint` ('best', 'last' or a .pt path) of run directory `run`."""
-    return export_policy(load_policy(resolve_checkpoint(run, checkpoint)), out_dir)
+def export_run(run: str | os.PathLike, out_dir: str | os.PathLike, checkpoint: str = "best",
+               force: bool = False) -> ExportResult:
+    """Export checkpoint `checkpoint` ('best', 'last' or a .pt path) of run directory `run`; `force`
+    replaces another policy's export in `out_dir`."""
+    path = resolve_checkpoint(run, checkpoint)
+    check_outputs([Output("export directory", out_dir, directory=True, names=(ONNX_FILE, JSON_FILE))],
+                  [("checkpoint", path)])  # before the checkpoint is loaded
+    return export_policy(load_policy(path), out_dir, force)

@@ -458,9 +458,10 @@ def _init_checkpoint(cfg: TrainConfig) -> tuple[dict | None, bytes | None]:
 
 
 def check_not_a_policy(directory: Path) -> None:
-    """ConfigError if `directory` holds an exported or shipped policy (`POLICY_FILES`): never a run."""
+    """ConfigError if `directory` holds an exported or shipped policy (`POLICY_FILES`) and no last.pt of a
+    run (a run may hold its own export): never a run."""
     held = [name for name in POLICY_FILES if (directory / name).exists()]
-    if held:
+    if held and not (directory / "last.pt").exists():
         raise ConfigError(f"run directory {directory} holds a policy ({', '.join(held)}), not a training run; "
                           f"train into another --run-dir (--init-from {directory / 'policy.pt'} fine-tunes it)"
                           if "policy.pt" in held else
