@@ -27,6 +27,10 @@ def register(subparsers) -> None:
                    help="seconds the sport mode gets to lie down before it is released (default: 3)")
     p.add_argument("--log", metavar="PATH", help="write a CSV log of the control loop")
     p.add_argument("--no-keyboard", action="store_true", help="do not read keys from the terminal")
+    p.add_argument("--skip-preflight", action="store_true",
+                   help="do NOT first run the policy for 3 s in simulation (full model, from standing, the start "
+                        "command): a policy that falls, leaves its action clip or moves its joint targets faster "
+                        "than 60 rad/s is then not refused before it reaches the motors")
     add_governor_arguments(p)
     m = p.add_argument_group("live microphone (the governor's level; logged without --db-target)")
     m.add_argument("--mic", metavar="DEVICE", help="input device name or index (pip install -e .[mic]), or a "
@@ -52,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     governor, floor = governor_options(args)
     cfg = BridgeConfig(interface=args.interface, domain_id=args.domain_id, epsilon=args.epsilon, vx=args.vx,
                        max_vx=args.max_vx, duration_s=args.duration, stand_down_s=args.stand_down,
-                       safety=SafetyConfig(ramp_s=args.ramp), governor=governor, floor_calibration=floor)
+                       safety=SafetyConfig(ramp_s=args.ramp), governor=governor, floor_calibration=floor,
+                       preflight=not args.skip_preflight)
     inputs, directories = policy_reads(args.dir)
     mic_file = args.mic if args.mic is not None and Path(args.mic).is_file() else None
     check_outputs([Output("--log", args.log), Output("--plot", args.plot)],  # before the robot moves

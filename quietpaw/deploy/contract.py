@@ -44,12 +44,29 @@ GO2_JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), 
 # 5 rad/s with the hip's full torque.
 KP_MAX = 100.0  # N m / rad
 KD_MAX = 5.0  # N m s / rad
+# Lower bounds: below Kp 5 N m/rad (a fifth of the trained 25) the legs cannot hold the trunk (the PD sag at
+# standing exceeds 1 rad), and a kp of 1e-300 is a motor switched off; Kd below 0.1 N m s/rad (a sixth of the
+# trained 0.6) leaves the joints undamped; a torque limit below a quarter of the motor's cannot stand the
+# robot up (the calves need about 10 N m of their 45.43 at standing).
+KP_MIN = 5.0  # N m / rad
+KD_MIN = 0.1  # N m s / rad
+TORQUE_MIN_FRACTION = 0.25
+# One unit of action moves a joint at most a quarter of its range (the trained scale is 0.25 rad, 0.125 on
+# the hips: an eighth of the calf's 1.89 rad range and of the hip's 2.09); 8x the trained scale makes the
+# simulated Go2 fall 0.5 s after the policy takes over.
+ACTION_REACH = 4.0
 # 200 Hz to 20 Hz: the robot publishes its state at 500 Hz (one fresh state per tick needs >= 2 ms,
 # a tick's inference and DDS round trip fit in 5 ms); below 20 Hz a 3 Hz trot gets fewer than four
 # decisions per stance.
 CONTROL_DT_RANGE = (0.005, 0.05)  # s
 # Velocity commands no policy was trained beyond: the training command ranges (CommandConfig defaults).
 COMMAND_LIMITS = {name: max(abs(v) for v in getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate")}
+# Command values no policy was trained beyond: every command default must lie in its training range
+# (CommandConfig defaults; the gait's phase, offset and bound are fractions of a cycle).
+COMMAND_RANGES = {**{name: tuple(getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate", "gait_frequency",
+                                                                          "stance_duration", "swing_height",
+                                                                          "body_height")},
+                  **{name: (0.0, 1.0) for name in ("gait_phase", "gait_offset", "gait_bound")}}
 # Sizes of the fixed-size observation terms; `command` has len(command_names), `epsilon` 1 or 10.
 TERM_SIZES = {"base_lin_vel": 3, "base_ang_vel": 3, "projected_gravity": 3, "joint_pos": 12, "joint_vel": 12,
               "last_action": 12, "gait_clock": 4}
@@ -240,9 +257,11 @@ def go2_joint_limits() -> np.ndarray:
 
 def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
     """ContractError unless every motor-driving value of `c` is one the Go2 can take: joint and torque
-    limits within the robot's, the default pose inside them, every number finite, 0 < kp <= KP_MAX,
-    0 <= kd <= KD_MAX, control_dt in CONTROL_DT_RANGE. Called on every load and again by the Go2 bridge
-    before DDS opens (SPEC Sec. 5, "safety first")."""
+    limits within the robot's, the default pose inside them, every number finite, KP_MIN <= kp <= KP_MAX,
+    KD_MIN <= kd <= KD_MAX, torque limits at least TORQUE_MIN_FRACTION of the motor's, action scales
+    within a 1/ACTION_REACH of the joint's range, control_dt in CONTROL_DT_RANGE, every command default in
+    its training range (`COMMAND_RANGES`) and the gait clock at the gait frequency commanded. Called on
+    every load and again by the Go2 bridge before DDS opens (SPEC Sec. 5, "safety first")."""
     if tuple(c.joint_names) != GO2_JOINTS:  # every array of the file and the graph's outputs are in this order
         raise ContractError(f"{source}: joint_names {list(c.joint_names)} are out of order; expected the Go2's "
                             f"action order {list(GO2_JOINTS)}")
@@ -266,12 +285,35 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
         if not lo <= c.default_joint_pos[i] <= hi:
             raise ContractError(f"{source}: default_joint_pos of {name} {c.default_joint_pos[i]:g} rad lies outside "
                                 f"its joint_limits [{lo:g}, {hi:g}] rad")
-        if not 0 < c.kp[i] <= KP_MAX:
-            raise ContractError(f"{source}: kp of {name} = {c.kp[i]:g} N m/rad: expected a gain in (0, {KP_MAX:g}] "
-                                f"N m/rad (the Go2 bounds of docs/deployment.md)")
-        if not 0 <= c.kd[i] <= KD_MAX:
-            raise ContractError(f"{source}: kd of {name} = {c.kd[i]:g} N m s/rad: expected a gain in [0, {KD_MAX:g}] "
-                                f"N m s/rad (the Go2 bounds of docs/deployment.md)")
+        if not KP_MIN <= c.kp[i] <= KP_MAX:
+            raise ContractError(f"{source}: kp of {name} = {c.kp[i]:g} N m/rad: expected a gain in [{KP_MIN:g}, "
+                                f"{KP_MAX:g}] N m/rad (the Go2 bounds of docs/deployment.md)")
+        if not KD_MIN <= c.kd[i] <= KD_MAX:
+            raise ContractError(f"{source}: kd of {name} = {c.kd[i]:g} N m s/rad: expected a gain in [{KD_MIN:g}, "
+                                f"{KD_MAX:g}] N m s/rad (the Go2 bounds of docs/deployment.md)")
+        if c.torque_limits[i] < TORQUE_MIN_FRACTION * torque[i]:
+            raise ContractError(f"{source}: torque_limits of {name} {c.torque_limits[i]:g} N m: expected at least "
+                                f"{TORQUE_MIN_FRACTION:g} of the motor's {torque[i]:g} N m")
+        reach = (robot[i, 1] - robot[i, 0]) / ACTION_REACH
+        if not 0 < c.action_scale[i] <= reach:
+            raise ContractError(f"{source}: action_scale of {name} = {c.action_scale[i]:g} rad: expected a scale in "
+                                f"(0, {reach:.3g}] rad, a 1/{ACTION_REACH:g} of the Go2's joint range "
+                                f"[{robot[i, 0]:g}, {robot[i, 1]:g}] rad")
+    for name, value in zip(c.command_names, c.command_defaults):
+        lo, hi = COMMAND_RANGES.get(name, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise ContractError(f"{source}: command_defaults {name} = {value:g}: expected a value in its training "
+                                f"range [{lo:g}, {hi:g}]")
+    if "gait_frequency" in c.command_names:
+        commanded = c.command_defaults[c.command_names.index("gait_frequency")]
+        if c.gait_frequency_hz != commanded:
+            raise ContractError(f"{source}: gait/frequency_hz = {c.gait_frequency_hz:g} Hz: expected the gait "
+                                f"frequency the policy is commanded, command_defaults gait_frequency = {commanded:g} Hz")
+    else:
+        lo, hi = COMMAND_RANGES["gait_frequency"]
+        if not lo <= c.gait_frequency_hz <= hi:
+            raise ContractError(f"{source}: gait/frequency_hz = {c.gait_frequency_hz:g} Hz: expected a frequency in "
+                                f"the training range [{lo:g}, {hi:g}] Hz")
     lo, hi = CONTROL_DT_RANGE
     if not lo <= c.control_dt <= hi:
         raise ContractError(f"{source}: control_dt = {c.control_dt:g} s: expected a period in [{lo:g}, {hi:g}] s "

@@ -48,7 +48,7 @@ from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPol
                                      check_go2_bounds, load_exported, projected_gravity)
 from quietpaw.deploy.governor import GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
-from quietpaw.deploy.safety import JointCommand, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+from quietpaw.deploy.safety import JointCommand, RateLimit, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
 if TYPE_CHECKING:
     from quietpaw.audio.live_mic import LiveMic
@@ -75,6 +75,8 @@ class BridgeConfig:
     stand_down_s: time the sport mode is given to lie the robot down before it is released (s).
     governor: hold a dB(A) target with the live microphone (None: epsilon as given).
     floor_calibration: the governor's floor model; None: `governor.prior_model`.
+    preflight: run the policy in simulation first (`quietpaw.deploy.preflight`) and refuse it if it falls,
+        leaves its action clip or moves its joint targets faster than safety.max_target_rate.
     """
 
     interface: str = "eth0"
@@ -94,6 +96,7 @@ class BridgeConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     governor: GovernorConfig | None = None
     floor_calibration: LevelModel | None = None
+    preflight: bool = True
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate"):
@@ -152,8 +155,14 @@ class Go2Controller:
         if "base_lin_vel" in c.term_names:
             raise ContractError("the policy observes base_lin_vel, which the Go2's low-level state does not "
                                 "provide; deploy a policy without it")
+        margin = cfg.safety.joint_margin
+        for name, (lo, hi) in zip(c.joint_names, c.joint_limits):
+            if hi - lo <= 2 * margin:
+                raise ContractError(f"{policy.directory}: joint_limits of {name} [{lo:g}, {hi:g}] rad are no wider "
+                                    f"than twice the safety margin {margin:g} rad: no target could be sent")
         self.policy, self.cfg, self.contract = policy, cfg, c
         self.epsilon = c.check_epsilon(cfg.epsilon)
+        self.rate = RateLimit(cfg.safety.max_target_rate, c.control_dt)
         self.governor = None if cfg.governor is None else governor_for(cfg.governor, cfg.floor_calibration, c)
         self.level_db: float | None = None  # the newest level the governor was given, dB(A)
         self.commanded = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])  # what the policy was last asked for
@@ -259,13 +268,18 @@ class Go2Controller:
             if elapsed >= safety.stand_s:
                 self._enter(Mode.POLICY, now, "standing")
                 self.policy.reset()
+                self.rate.reset(c.default_joint_pos)
         else:
             measured = Measured(state.q, state.dq, state.gyro, gravity)
             try:
                 velocity = self._govern(now, level_db)
-                targets = self.policy.step(elapsed, measured, c.command(*velocity), self.epsilon)
+                targets = self.rate(self.policy.step(elapsed, measured, c.command(*velocity), self.epsilon))
             except PolicyOutputError as exc:
                 self.damp(now, str(exc))
+                return JointCommand.damping(np.nan_to_num(state.q), safety.damping_kd)
+            if self.rate.saturated_for >= safety.saturated_s:
+                self.damp(now, f"fault: the policy's joint targets were held at the rate limit "
+                               f"{safety.max_target_rate:g} rad/s for {self.rate.saturated_for:.2f} s")
                 return JointCommand.damping(np.nan_to_num(state.q), safety.damping_kd)
         targets = clamp_targets(targets, state.q, state.dq, c.kp, c.kd, c.joint_limits, c.torque_limits, safety)
         return JointCommand.pd(targets, c.kp, c.kd)
@@ -485,6 +499,7 @@ def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool =
     try:
         policy = load_exported(directory)
         controller = Go2Controller(policy, cfg)  # validates epsilon and the observation before DDS opens
+        _preflight(policy, controller, cfg)
         if cfg.governor is not None and mic is None:
             raise ConfigError("a dB target needs a live microphone (--mic)")
         if mic is not None:
@@ -499,6 +514,22 @@ def run_deploy(directory: str | os.PathLike, cfg: BridgeConfig, keyboard: bool =
     finally:
         if mic is not None:
             mic.close()
+
+
+def _preflight(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfig) -> None:
+    """The pre-flight (`quietpaw.deploy.preflight`) with the start command and epsilon; ContractError if the
+    policy fails it. Skipped only when cfg.preflight is off, and then said loudly."""
+    from quietpaw.deploy.preflight import PREFLIGHT_S, check_preflight, run_preflight
+
+    if not cfg.preflight:
+        print(f"WARNING: pre-flight SKIPPED (--skip-preflight): {policy.directory} has not been run in simulation "
+              f"before the robot; a policy that falls within {PREFLIGHT_S:g} s, leaves its action clip or moves its "
+              f"joint targets faster than {cfg.safety.max_target_rate:g} rad/s goes to the motors (the bridge's "
+              f"rate limit and faults still apply)", file=sys.stderr, flush=True)
+        return
+    result = run_preflight(policy, tuple(controller.velocity), controller.epsilon)
+    check_preflight(result, policy, cfg.safety.max_target_rate)
+    print(f"pre-flight: {result.summary()}", flush=True)
 
 
 def _control(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfig, keyboard: bool,

@@ -31,6 +31,11 @@ class SafetyConfig:
         the motor torque limits.
     damping_kd: joint damping of damping mode (N m s / rad), no stiffness.
     exit_damping_s: how long damping is sent before the program exits (s).
+    max_target_rate: joint targets of the policy move at most this fast (rad/s); faster ones are limited
+        to it (`RateLimit`), and the pre-flight refuses a policy whose targets exceed it. The shipped
+        policies reach 39 rad/s at most (full model, 3 s from standing, up to 2.25 m/s; docs/reliability.md);
+        one with its joint observations swapped, 250.
+    saturated_s: the policy's targets held at the rate limit this long without a break trip damping (s).
     """
 
     ramp_s: float = 3.0
@@ -41,12 +46,14 @@ class SafetyConfig:
     torque_fraction: float = 1.0
     damping_kd: float = 3.0
     exit_damping_s: float = 1.0
+    max_target_rate: float = 60.0
+    saturated_s: float = 0.2
 
     def __post_init__(self) -> None:
         for f in fields(self):
             if not math.isfinite(getattr(self, f.name)):
                 raise ConfigError(f"safety.{f.name} = {getattr(self, f.name)}: expected a finite number")
-        for name in ("ramp_s", "stale_s", "damping_kd", "max_tilt"):
+        for name in ("ramp_s", "stale_s", "damping_kd", "max_tilt", "max_target_rate", "saturated_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"safety.{name} must be > 0, got {getattr(self, name)}")
         for name in ("stand_s", "joint_margin", "exit_damping_s"):
@@ -109,7 +116,39 @@ def clamp_targets(targets: np.ndarray, q: np.ndarray, dq: np.ndarray, kp: np.nda
     joint limits win where both cannot hold: near a limit at speed)."""
     tau = cfg.torque_fraction * torque_limits
     t = np.clip(targets, q + (kd * dq - tau) / kp, q + (kd * dq + tau) / kp)
-    return np.clip(t, joint_limits[:, 0] + cfg.joint_margin, joint_limits[:, 1] - cfg.joint_margin)
+    return np.clip(t, *inner_limits(joint_limits, cfg.joint_margin))
+
+
+def inner_limits(joint_limits: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of the joint limits less `margin`, never crossed: a range narrower than twice the margin
+    closes on its middle (np.clip with low > high would return high, outside the range)."""
+    low, high = joint_limits[:, 0] + margin, joint_limits[:, 1] - margin
+    middle = joint_limits.mean(axis=1)
+    crossed = low > high
+    return np.where(crossed, middle, low), np.where(crossed, middle, high)
+
+
+class RateLimit:
+    """Joint targets moved at most `max_rate` rad/s from the previous ones (`dt` s apart); `saturated_for`
+    is how long (s) the targets have been limited on every tick in a row."""
+
+    def __init__(self, max_rate: float, dt: float) -> None:
+        self.step, self.dt = max_rate * dt, dt
+        self.previous: np.ndarray | None = None
+        self.saturated_for = 0.0
+
+    def reset(self, targets: np.ndarray) -> None:
+        """Start from `targets` (the standing pose the policy takes over from)."""
+        self.previous, self.saturated_for = np.asarray(targets, dtype=np.float64).copy(), 0.0
+
+    def __call__(self, targets: np.ndarray) -> np.ndarray:
+        if self.previous is None:
+            self.reset(targets)
+            return self.previous.copy()
+        limited = np.clip(targets, self.previous - self.step, self.previous + self.step)
+        self.saturated_for = self.saturated_for + self.dt if (limited != targets).any() else 0.0
+        self.previous = limited
+        return limited
 
 
 def tilt(gravity_b: np.ndarray) -> float:
