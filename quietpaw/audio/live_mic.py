@@ -144,6 +144,9 @@ def open_input(spec: str, sample_rate_hz: float = 44100.0, channel: int | None =
     return SoundDeviceInput(device, sample_rate_hz, 0 if channel is None else channel)
 
 
+BACKGROUND_MAX_S = 60.0  # longest background measurement at start (s)
+
+
 @dataclass(frozen=True)
 class LiveMicConfig:
     """How a live microphone becomes a footstep level."""
@@ -161,6 +164,9 @@ class LiveMicConfig:
                 raise ConfigError(f"LiveMicConfig.{name}: {getattr(self, name)!r} s, expected a time > 0")
         if not (math.isfinite(self.warmup_s) and self.warmup_s >= 0):
             raise ConfigError(f"LiveMicConfig.warmup_s: {self.warmup_s!r} s, expected a time >= 0")
+        if self.background_s > BACKGROUND_MAX_S:  # the robot waits, lying, while it is measured
+            raise ConfigError(f"background = {self.background_s:g} s: expected at most {BACKGROUND_MAX_S:g} s of "
+                              f"background before the robot moves")
 
 
 class LiveMic:

@@ -42,14 +42,14 @@ GO2_JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), 
 # example/python/stand_go2.py) uses Kp 50 / Kd 3.5. Kp 100 already saturates the 23.7 N m hip motor
 # at a 0.24 rad tracking error, so more only stiffens the loop; Kd 5 N m s/rad brakes a joint moving at
 # 5 rad/s with the hip's full torque.
-KP_MAX = 100.0  # N m / rad
-KD_MAX = 5.0  # N m s / rad
+KP_MAX = go2.KP_RANGE[1]  # N m / rad
+KD_MAX = go2.KD_RANGE[1]  # N m s / rad
 # Lower bounds: below Kp 5 N m/rad (a fifth of the trained 25) the legs cannot hold the trunk (the PD sag at
 # standing exceeds 1 rad), and a kp of 1e-300 is a motor switched off; Kd below 0.1 N m s/rad (a sixth of the
 # trained 0.6) leaves the joints undamped; a torque limit below a quarter of the motor's cannot stand the
 # robot up (the calves need about 10 N m of their 45.43 at standing).
-KP_MIN = 5.0  # N m / rad
-KD_MIN = 0.1  # N m s / rad
+KP_MIN = go2.KP_RANGE[0]  # N m / rad
+KD_MIN = go2.KD_RANGE[0]  # N m s / rad
 TORQUE_MIN_FRACTION = 0.25
 # One unit of action moves a joint at most a quarter of its range (the trained scale is 0.25 rad, 0.125 on
 # the hips: an eighth of the calf's 1.89 rad range and of the hip's 2.09); 8x the trained scale makes the

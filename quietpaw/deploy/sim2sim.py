@@ -41,6 +41,10 @@ CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", 
 # (dB(A), footsteps only; NaN before settle_s + db_window_s); target_db, unreachable (0/1): the governor's (NaN
 # without one); vx_request: the operator's vx, which the governor may lower to vx_cmd
 Schedule = tuple[tuple[float, float], ...]
+# Bounds that keep a run finite: at most 10 simulated minutes, and physics steps of at least 0.5 ms (at most
+# 1.2 million steps, minutes of CPU; --duration 1e9 or --physics-dt 1e-7 never ended).
+MAX_DURATION_S = 600.0
+MIN_PHYSICS_DT = 0.0005
 
 
 def parse_schedule(text: str, name: str = "schedule") -> Schedule:
@@ -106,8 +110,11 @@ class Sim2SimConfig:
             raise ConfigError("a floor calibration is for the governor: give a dB target with it")
         if not 0 < self.physics_dt < math.inf:  # the whole-multiple rule of Sim2Sim bounds it from above
             raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step > 0 s")
-        if not 0 < self.duration_s < math.inf:
-            raise ConfigError(f"duration_s = {self.duration_s} s: expected a time > 0 s")
+        if not 0 < self.duration_s <= MAX_DURATION_S:
+            raise ConfigError(f"duration_s = {self.duration_s} s: expected a time in (0, {MAX_DURATION_S:g}] s")
+        if self.physics_dt < MIN_PHYSICS_DT:
+            raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step of at least "
+                              f"{MIN_PHYSICS_DT:g} s (the full model is stable at 0.002 s)")
         if not 0 <= self.settle_s < self.duration_s:
             raise ConfigError(f"need 0 <= settle_s < duration_s, got settle_s {self.settle_s} s, "
                               f"duration_s {self.duration_s} s")

@@ -46,6 +46,9 @@ ELLIPTIC_SOLVER = (30, 30)
 # Bodies whose contact with anything ends an episode (a fall or a kneel).
 TOUCH_BODIES = ("base",) + tuple(f"{leg}_{part}" for leg in FEET for part in ("hip", "thigh"))
 
+# The PD gains the Go2 takes (N m/rad, N m s/rad): training and deploy hold to the same (`deploy.contract`).
+KP_RANGE = (5.0, 100.0)
+KD_RANGE = (0.1, 5.0)
 # Real Go2 motor torque limits (N m), from the full Menagerie model's motor ctrlrange.
 TORQUE_LIMITS = {"hip": 23.7, "thigh": 23.7, "calf": 45.43}
 # Foot sphere centre relative to the calf body (m), as in both Menagerie models.
@@ -92,8 +95,10 @@ class SimConfig:
             raise ConfigError(f"sim.timestep_s must be in (0, 0.02] s, got {self.timestep_s}")
         if self.decimation < 1:
             raise ConfigError(f"sim.decimation must be >= 1, got {self.decimation}")
-        if self.kp <= 0 or self.kd < 0:
-            raise ConfigError(f"sim: need kp > 0 and kd >= 0, got kp={self.kp}, kd={self.kd}")
+        if not (KP_RANGE[0] <= self.kp <= KP_RANGE[1] and KD_RANGE[0] <= self.kd <= KD_RANGE[1]):
+            raise ConfigError(f"sim: kp = {self.kp:g} N m/rad, kd = {self.kd:g} N m s/rad: expected kp in "
+                              f"[{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] and kd in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] (the "
+                              f"Go2 bounds a deploy holds a policy to, docs/deployment.md)")
 
 
 def load_spec(scene: str) -> mujoco.MjSpec:

@@ -68,8 +68,14 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_kind(self.terrain)
-        if self.episode_length_s <= 0:
-            raise ConfigError(f"episode_length_s must be > 0 s, got {self.episode_length_s}")
+        if not 0 < self.episode_length_s <= 600:
+            raise ConfigError(f"episode_length_s = {self.episode_length_s}: expected a time in (0, 600] s")
+        if not (math.isfinite(self.init_height) and 0.25 <= self.init_height <= 0.5):
+            raise ConfigError(f"init_height = {self.init_height!r} m: expected a trunk height in [0.25, 0.5] m (the "
+                              f"feet touch the ground at 0.32 m in the default pose)")
+        if not (math.isfinite(self.max_tilt) and 0 < self.max_tilt < math.pi / 2):
+            raise ConfigError(f"max_tilt = {self.max_tilt!r} rad: expected a lean in (0, pi/2) rad, as a deploy's "
+                              f"safety.max_tilt")
         if not (math.isfinite(self.stall_s) and self.stall_s >= 0):
             raise ConfigError(f"stall_s = {self.stall_s!r}: expected a time >= 0 s (0: no stall ends)")
         if not (math.isfinite(self.stall_fraction) and 0 < self.stall_fraction <= 1):

@@ -1,0 +1,50 @@
+"""Training refuses nonsense physics with the deploy's bounds, and nothing waits forever (docs/reliability.md,
+third round): every case is one line, before any file or simulation."""
+
+import wave
+
+import numpy as np
+import pytest
+
+from quietpaw.cli import main
+
+from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
+
+TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "--torch-threads", "1",
+         "--physics-threads", "1", "--no-progress"]
+
+
+def refused(capsys, argv, *fragments) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    for fragment in fragments:
+        assert fragment in err, err
+
+
+@pytest.mark.parametrize("override, named", [
+    (["--env.sim.kp", "1e9"], "kp = 1e+09 N m/rad"), (["--env.sim.kp", "1e-300"], "kp = 1e-300"),
+    (["--env.sim.kd", "50"], "kd = 50"), (["--env.init-height", "-1"], "init_height = -1.0 m"),
+    (["--env.max-tilt", "1e9"], "max_tilt = 1000000000.0 rad"), (["--env.episode-length-s", "1e9"], "episode_length_s"),
+])
+def test_training_refuses_nonsense_physics(tmp_path, capsys, override, named):
+    run_dir = tmp_path / "run"
+    refused(capsys, [*TRAIN, "--run-dir", str(run_dir), *override], named, "expected")
+    assert not run_dir.exists()
+
+
+@pytest.mark.parametrize("options, named", [(["--duration", "1e9"], "duration_s = 1000000000.0 s"),
+                                            (["--physics-dt", "1e-7"], "physics_dt = 1e-07 s")])
+def test_sim2sim_has_bounded_durations_and_steps(standing_policy, tmp_path, capsys, options, named):  # noqa: F811
+    refused(capsys, ["sim2sim", str(standing_policy), "--settle", "0", "--csv", str(tmp_path / "s.csv"), *options],
+            named)
+    assert not (tmp_path / "s.csv").exists()
+
+
+def test_deploy_refuses_an_endless_background_before_anything_moves(standing_policy, tmp_path, capsys):  # noqa: F811
+    mic = tmp_path / "mic.wav"
+    with wave.open(str(mic), "wb") as w:
+        w.setnchannels(1), w.setsampwidth(2), w.setframerate(44100)
+        w.writeframes(np.zeros(4410, dtype="<i2").tobytes())
+    refused(capsys, ["deploy", str(standing_policy), "--interface", "lo", "--no-keyboard", "--mic", str(mic),
+                     "--gain-db", "0", "--background", "1e9"], "background = 1e+09 s", "at most 60 s")
