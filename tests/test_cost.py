@@ -321,3 +321,34 @@ def test_the_energy_splits_into_its_impact_force_slide_and_scuff_terms():
     assert terms["slide"] == pytest.approx(cfg.l3 * (0.25 / cfg.sigma_vel) * held / cfg.slide_time_s)
     assert terms["scuff"] == pytest.approx(cfg.l4 * 0.16 / cfg.sigma_vel)
     assert sum(terms.values()) == pytest.approx(float(cost_mod.substep_energy(cfg, ev, c, DT).sum()))
+
+
+def test_a_speed_reference_puts_epsilon_at_the_same_level_below_the_reference_at_every_speed():
+    from quietpaw.task.cost import FootEvents, step_cost
+
+    cfg = cost_mod.CostConfig(reference="speed", e_ref=0.4, ref_exponent=1.75, ref_floor_mps=0.3, delta_l_db=10.0)
+    speeds = np.array([0.0, 0.3, 0.5, 1.0, 2.0])
+    ref = cfg.reference_energy(speeds)
+    assert ref[0] == ref[1] == pytest.approx(0.4 * 0.3 ** 1.75)  # standing and turning: the floor's
+    assert ref[3] == pytest.approx(0.4) and ref[4] / ref[3] == pytest.approx(2 ** 1.75)
+    # one touchdown at u per policy step, at each speed: c_t = E_t / E_ref(v)
+    n, S = speeds.size, 4
+    u = np.zeros((n, S, 4))
+    u[:, 0, 0] = 0.5
+    zero = np.zeros((n, S, 4))
+    ev = FootEvents(u, zero, zero, zero, zero, u > 0)
+    c_speed, _ = step_cost(cfg, ev, u > 0, zero, 0.005, speeds)
+    energy = cfg.l2 * 0.25 / cfg.sigma_vel
+    assert c_speed == pytest.approx(energy / ref)
+    constant = cost_mod.CostConfig(e_ref=0.4, delta_l_db=10.0)  # one E_ref: the same energy reads the same everywhere
+    c_const, _ = step_cost(constant, ev, u > 0, zero, 0.005, speeds)
+    assert c_const == pytest.approx(np.full(n, energy / 0.4))
+    # a gait x dB under the reference at its own speed has c_hat 1 - x / dL, whatever the speed
+    for x_db in (2.0, 5.0, 9.0):
+        c_hat = cfg.normalized(10 ** (-x_db / 10) * np.ones(n))
+        assert c_hat == pytest.approx(np.full(n, 1 - x_db / 10.0))
+
+
+def test_an_unknown_reference_is_refused_in_one_line():
+    with pytest.raises(ConfigError, match="cost.reference: unknown reference 'fast'"):
+        cost_mod.CostConfig(reference="fast")

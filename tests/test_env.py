@@ -290,7 +290,8 @@ def test_configs_saved_before_stalls_load_without_them():
 
 def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monkeypatch):
     """randomize(elliptic_cone) gives those environments exactly the physics of a scene_mjx
-    compiled with the elliptic cone (and its solver iterations); the others stay pyramidal."""
+    compiled with the elliptic cone (and its solver iterations), as `sim.cone = "elliptic"` does for
+    all; the others stay pyramidal."""
 
     def walk(eng: MujocoBatchEngine) -> np.ndarray:
         eng.set_state(np.arange(eng.num_envs), standing_state(eng.num_envs, 0.30))
@@ -303,6 +304,7 @@ def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monk
     mixed.randomize(np.arange(2), {"elliptic_cone": np.array([True, False])})
     q_mixed = walk(mixed)
     pyramidal = walk(MujocoBatchEngine(go2.SimConfig(), 1, num_threads=1))
+    everywhere = walk(MujocoBatchEngine(go2.SimConfig(cone="elliptic"), 1, num_threads=1))  # sim.cone
 
     load = go2.load_spec
 
@@ -316,6 +318,7 @@ def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monk
     elliptic = walk(MujocoBatchEngine(go2.SimConfig(), 1, num_threads=1))
     np.testing.assert_allclose(q_mixed[0], elliptic[0], atol=1e-9)
     np.testing.assert_allclose(q_mixed[1], pyramidal[0], atol=1e-9)
+    np.testing.assert_allclose(everywhere[0], elliptic[0], atol=1e-9)
     assert np.abs(q_mixed[0] - q_mixed[1]).max() > 1e-2  # the cone matters for this motion
 
 

@@ -233,21 +233,22 @@ def test_bad_inputs_give_clear_errors(runs, tmp_path, capsys, extra, message):
     assert not (out / "eval.csv").exists()
 
 
-def test_probe_is_a_fixed_evaluation_whose_score_adds_tracking_violation_and_falls(runs):
+def test_probe_is_a_fixed_evaluation_from_the_same_initial_states(runs):
     from quietpaw.evaluate.probe import ProbeConfig, probe
 
-    cfg = ProbeConfig(epsilons=(0.0, 1.0), speeds=SPEEDS, duration_s=DURATION, settle_s=SETTLE, seed=0)
+    cfg = ProbeConfig(epsilons=(0.0, 1.0), speeds=SPEEDS, duration_s=DURATION, settle_s=SETTLE, seed=0,
+                      knob_speed=SPEEDS[-1])
     policy = load_policy(runs["cncp"])
     first, again = probe(policy, cfg, physics_threads=1), probe(policy, cfg, physics_threads=1)
     assert first == again  # the same cells and initial states every time
-    assert first["probe_score"] == pytest.approx(
-        first["probe_tracking_error"] + first["probe_violation"] + first["probe_fall_rate"])
     # each cell is the first episode of a direct rollout from the same initial state
     direct = [reference_episode(runs["cncp"], eps, vx, 0) for eps in (0.0, 1.0) for vx in SPEEDS]
     assert first["probe_tracking_error"] == pytest.approx(np.mean([d[1] for d in direct]), abs=1e-6)
     assert first["probe_cost"] == pytest.approx(np.mean([d[0] for d in direct]), abs=1e-6)
-    saferl = probe(load_policy(runs["saferl"]), cfg, physics_threads=1)  # probed at its own epsilon
-    assert math.isfinite(saferl["probe_score"])
+    saferl = probe(load_policy(runs["saferl"]), cfg, physics_threads=1)  # probed at its own epsilon, no knob
+    assert saferl["probe_score"] == pytest.approx(
+        saferl["probe_tracking_error"] + saferl["probe_violation"] + saferl["probe_fall_rate"])
+    assert "probe_knob_db" not in saferl
 
 
 def test_cost_form_measures_a_run_with_another_noise_cost(runs, tmp_path):

@@ -343,10 +343,37 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
     Runner.create(make_train_config("cncp", iterations=3, probe=probe, **SMALL), run_dir).learn(progress=False)
     last, best = load_checkpoint(run_dir / "last.pt"), load_checkpoint(run_dir / "best.pt")
     p = last["probe"]
-    assert last["score"] == pytest.approx(p["probe_tracking_error"] + p["probe_violation"] + p["probe_fall_rate"])
+    # a conditioned method is scored on its knob: failed gates first, then the knob's width in dB(A)
+    failed = sum(p[g] == 0.0 for g in ("probe_gate_falls", "probe_gate_tracking", "probe_gate_monotone"))
+    assert last["score"] == pytest.approx(100.0 * failed - p["probe_knob_db"])
+    assert p["probe_knob_db"] == pytest.approx(min(p["probe_knob_mjx_db"], p["probe_knob_cone_db"] + 2.0))
+    # probe.csv: every checkpoint's probe, in the order they were taken, the last one as last.pt holds it
+    with open(run_dir / "probe.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert float(rows[-1]["probe_score"]) == pytest.approx(last["score"], rel=1e-5)
     # the probe of the best checkpoint is the lowest of all; a re-probe of it gives the same score
-    assert best["score"] == last["best_score"] <= last["score"]
+    assert best["score"] == last["best_score"] == pytest.approx(min(float(r["probe_score"]) for r in rows), rel=1e-5)
+    # the curves show the knob as the probe measured it, on both cones
+    from quietpaw.learn.curves import PANELS, curves_figure
+
+    knob_panel = curves_figure([run_dir]).axes[len(PANELS)]
+    lines = {line.get_label(): list(line.get_ydata()) for line in knob_panel.get_lines()}
+    assert lines["run training model"] == pytest.approx([float(r["probe_knob_mjx_db"]) for r in rows], rel=1e-5)
+    assert lines["run elliptic cone"] == pytest.approx([float(r["probe_knob_cone_db"]) for r in rows], rel=1e-5)
     from quietpaw.evaluate.probe import probe as run_probe
 
     assert run_probe(load_policy(run_dir / "best.pt"), probe, physics_threads=1)["probe_score"] == pytest.approx(
         best["score"], abs=1e-6)
+
+
+def test_resume_continues_the_probe_history_from_the_checkpoint(trained, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained[0], run_dir)
+    before = (run_dir / "probe.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in before[1:]] == ["1", "2"]
+    (run_dir / "probe.csv").write_text(before[0] + "\n")  # damaged: the checkpoint's history rewrites it
+    Runner.resume(run_dir, iterations=3).learn(progress=False)
+    after = (run_dir / "probe.csv").read_text().splitlines()
+    assert after[:3] == before and after[3].split(",")[0] == "3"
+    assert len(load_checkpoint(run_dir / "last.pt")["probe_history"]) == 3

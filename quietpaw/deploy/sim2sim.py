@@ -247,7 +247,8 @@ class Sim2Sim:
                 foot_vel[0, s], foot_pos[0, s] = sd[ix.foot_vel], sd[ix.foot_pos]
                 trunk_touch |= bool(sd[touch] > 0)
             events = cost_mod.foot_events(contact, foot_vel, normal_force, prev_contact, prev_vel, self.mass)
-            step_cost = float(cost_mod.step_cost(self.cost_cfg, events, contact, force, m.opt.timestep)[0][0])
+            step_cost = float(cost_mod.step_cost(self.cost_cfg, events, contact, force, m.opt.timestep,
+                                                 np.hypot([vx], [vy]))[0][0])
             prev_contact, prev_vel = contact[:, -1].copy(), foot_vel[:, -1].copy()
             base = np.broadcast_to(d.qpos[0:3], (1, S, 3))
             step_log = {key: value[0].copy() for key, value in synth.step_log_arrays(events, foot_pos, base).items()}

@@ -91,8 +91,7 @@ def _policy_levels(run: str | os.PathLike, speeds: Sequence[float], episodes: in
     if plan.policy.method.conditioned:
         plan = dataclasses.replace(plan, epsilons=(epsilon,))
     cells = rollout_grid(plan, grid)
-    e_ref = plan.env.cost.e_ref
-    energies = [10 ** (c["cost_db"] / 10) * e_ref for c in cells]
+    energies = [10 ** (c["cost_db"] / 10) * float(plan.env.cost.reference_energy(v)) for c, v in zip(cells, speeds)]
     return energies, float(np.mean([c["fall_rate"] for c in cells]))
 
 

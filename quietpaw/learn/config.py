@@ -156,13 +156,24 @@ class ProbeConfig:
     epsilons: constraint levels of conditioned methods.  speeds: forward-speed commands (m/s).
     duration_s: episode length (s).  settle_s: tracking is averaged after this time (s).
     seed: evaluation seed of the initial states, the same at every checkpoint.
+    The knob's criteria (conditioned methods; `quietpaw.evaluate.probe`):
+    knob_speed: the speed (m/s, one of `speeds`) the knob's width is read at, on both friction cones.
+    cone_allowance_db: how much narrower (dB) the knob may be on the elliptic cone than on the
+        training model before it, not the training model, sets the score (the acceptance targets:
+        8 dB(A) on scene_mjx, 6 on scene.xml).
+    max_tracking_error: the tracking limit (m/s) of every cell.
+    monotone_tol_db: how far (dB(A)) a cell may be louder than one of a higher epsilon at its speed.
     """
 
     epsilons: tuple[float, ...] = (0.0, 0.5, 1.0)
     speeds: tuple[float, ...] = (0.5, 1.0, 1.5)
-    duration_s: float = 6.0
+    duration_s: float = 10.0
     settle_s: float = 2.0
     seed: int = 7
+    knob_speed: float = 1.0
+    cone_allowance_db: float = 2.0
+    max_tracking_error: float = 0.30
+    monotone_tol_db: float = 0.5
 
     def __post_init__(self) -> None:
         _require(len(self.epsilons) > 0 and all(0.0 <= e <= 1.0 for e in self.epsilons), "probe.epsilons",
@@ -175,6 +186,11 @@ class ProbeConfig:
         _require(math.isfinite(self.settle_s) and 0 <= self.settle_s < self.duration_s, "probe.settle_s",
                  self.settle_s, f"a time in [0, duration_s = {self.duration_s}) s")
         _require(isinstance(self.seed, int) and self.seed >= 0, "probe.seed", self.seed, "an integer >= 0")
+        _require(self.knob_speed in self.speeds, "probe.knob_speed", self.knob_speed,
+                 f"one of probe.speeds {list(self.speeds)}")
+        _in_range("probe.cone_allowance_db", self.cone_allowance_db, 0.0, 40.0)
+        _positive("probe.max_tracking_error", self.max_tracking_error)
+        _in_range("probe.monotone_tol_db", self.monotone_tol_db, 0.0, 40.0)
 
 
 @dataclass

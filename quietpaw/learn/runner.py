@@ -59,7 +59,9 @@ from quietpaw.learn.trainer import METRICS, Trainer
 from quietpaw.learn.videos import VIDEO_DIR, ClipDone, ClipWorker, VideoConfig
 
 COLUMNS = ("iteration", "env_steps", "wall_s", *METRICS)
-RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", TENSORBOARD_DIR, WANDB_DIR, VIDEO_DIR)
+PROBE_FILE = "probe.csv"  # the probe's history, one row per checkpoint (`write_probe_csv`)
+RUN_FILES = ("config.json", "metrics.csv", "last.pt", "best.pt", PROBE_FILE, TENSORBOARD_DIR, WANDB_DIR,
+             VIDEO_DIR)
 POLICY_FILES = ("policy.pt", "policy.json", "policy.onnx")  # an exported or shipped policy, never a run
 # Fields a resume may change (`Runner.resume`); config.json may differ from last.pt's config in these only.
 RESUME_CHANGES = ("iterations", "torch_threads", "physics_threads", "checkpoint_interval", "device")
@@ -236,6 +238,7 @@ class Runner:
         self.trainer: Trainer | None = None
         self.log: MetricsLog | None = None
         self.wall_before, self.best_score = 0.0, math.inf
+        self.probe_history: list[dict[str, float]] = []  # one probe per checkpoint, probe.csv
 
     @classmethod
     def create(cls, cfg: TrainConfig, run_dir: str | Path, force: bool = False) -> Runner:
@@ -327,6 +330,7 @@ class Runner:
                 raise
             self.wall_before = ckpt["wall_s"]
             self.best_score = math.inf if self.forked else ckpt["best_score"]
+            self.probe_history = [] if self.forked else list(ckpt.get("probe_history", []))
         return self.trainer
 
     def close(self) -> None:
@@ -427,15 +431,26 @@ class Runner:
         if sink is not None:
             sink.scalars({f"probe/{name.removeprefix('probe_')}": value for name, value in probed.items()},
                            iteration)
+        self.probe_history.append({"iteration": iteration, "env_steps": iteration * self.cfg.num_envs *
+                                   self.cfg.ppo.num_steps, **probed})
         payload = {"iteration": iteration, "config": to_dict(self.cfg), "method": self.cfg.method,
                    "num_obs": env.num_obs, "num_critic_obs": env.num_critic_obs, "num_actions": env.num_actions,
                    "obs_layout": list(env.obs_layout), "dt": env.dt, "trainer": self.trainer.state_dict(),
                    "wall_s": wall_s, "score": current, "best_score": min(self.best_score, current),
-                   "probe": probed}
+                   "probe": probed, "probe_history": self.probe_history}
         if current < self.best_score:
             self.best_score = current
             save_checkpoint(self.run_dir / "best.pt", payload)
         save_checkpoint(self.run_dir / "last.pt", payload)
+        write_probe_csv(self.run_dir / PROBE_FILE, self.probe_history)
+
+
+def write_probe_csv(path: Path, history: list[dict[str, float]]) -> None:
+    """probe.csv: one row per checkpoint's probe (`quietpaw.evaluate.probe`), rewritten whole and atomically
+    from the history the checkpoint holds, so it always agrees with last.pt."""
+    columns = list(dict.fromkeys(name for row in history for name in row))
+    body = "".join(_csv_line([_fmt(row.get(c, math.nan)) for c in columns]) for row in history)
+    atomic_write_bytes(path, (_csv_line(columns) + body).encode())
 
 
 def _init_checkpoint(cfg: TrainConfig) -> tuple[dict | None, bytes | None]:

@@ -31,6 +31,7 @@ FEET = ("FL", "FR", "RL", "RR")
 JOINT_PARTS = ("hip", "thigh", "calf")
 JOINT_NAMES = tuple(f"{leg}_{part}_joint" for leg in FEET for part in JOINT_PARTS)
 SCENES = {"mjx": "scene_mjx", "full": "scene"}
+CONES = ("scene", "elliptic")  # SimConfig.cone: the scene's own friction cone, or elliptic everywhere
 # Solver iterations (iterations, ls_iterations) per scene; 0 keeps the file's own. On
 # scene_mjx the file's single iteration gives contact-force spikes of thousands of newtons
 # at impacts; 3 / 5 brings the top-10 % contact forces within 20 % of the full model for
@@ -78,6 +79,9 @@ class SimConfig:
     kp: PD stiffness (N m / rad). kd: PD damping (N m s / rad).
     solver_iterations / ls_iterations: constraint solver iterations; 0 takes the scene's
         QuietPaw default (`SCENE_SOLVER`).
+    cone: "scene" (the scene file's friction cone: pyramidal on scene_mjx, elliptic on scene.xml)
+        or "elliptic" (every contact on the elliptic cone, with at least `ELLIPTIC_SOLVER`
+        iterations: scene_mjx with the full model's cone, what the training probe checks the knob on).
     """
 
     scene: str = "mjx"
@@ -87,8 +91,11 @@ class SimConfig:
     kd: float = 0.6
     solver_iterations: int = 0
     ls_iterations: int = 0
+    cone: str = "scene"
 
     def __post_init__(self) -> None:
+        if self.cone not in CONES:
+            raise ConfigError(f"sim.cone: unknown cone {self.cone!r}; expected one of {list(CONES)}")
         if self.scene not in SCENES:
             raise ConfigError(f"sim.scene: unknown scene {self.scene!r}; expected one of {list(SCENES)}")
         if not (0 < self.timestep_s <= 0.02):
@@ -122,6 +129,10 @@ def build_spec(sim: SimConfig, terrain: str = "flat",
     spec.option.timestep = sim.timestep_s
     iterations = sim.solver_iterations or SCENE_SOLVER[sim.scene][0]
     ls_iterations = sim.ls_iterations or SCENE_SOLVER[sim.scene][1]
+    if sim.cone == "elliptic":
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        iterations = max(iterations or spec.option.iterations, ELLIPTIC_SOLVER[0])
+        ls_iterations = max(ls_iterations or spec.option.ls_iterations, ELLIPTIC_SOLVER[1])
     if iterations:
         spec.option.iterations = iterations
     if ls_iterations:

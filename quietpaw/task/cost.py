@@ -31,6 +31,15 @@ so epsilon is linear in dB, and c_hat <= eps  <=>  E_bar <= d(eps) = E_ref 10^(-
 The learner's per-step cost is c_t = E_t / E_ref (additive, so GAE applies) with threshold
 d(eps) / E_ref; the PID error is taken in the normalized (dB) units (`CostConfig.level`).
 
+The reference is one energy for every speed (`reference = "constant"`), or a calibrated curve of
+the commanded planar speed v_t (`reference = "speed"`, SPEC Sec. 2):
+
+    E_ref(v) = e_ref (max(v, v_floor) / 1 m/s)^p,      c_t = E_t / E_ref(v_t)
+
+so epsilon means the same at every speed: (1 - eps) dL decibels under E_ref at the commanded speed.
+`e_ref` is then the reference at 1 m/s, placed a few dB above the free gait there (headroom, so an
+untrained gait at epsilon 1 is not yet constrained), and p the free gait's energy-speed exponent.
+
 `monotone` (the first implementation) and `literal` (Eq. (1) as printed, which falls as force
 and impact speed grow) stay selectable: c_t is the mean over substeps of
 
@@ -51,6 +60,7 @@ import numpy as np
 from quietpaw.config import ConfigError
 
 COST_FORMS = ("acoustic", "monotone", "literal")
+REFERENCES = ("constant", "speed")  # E_ref for every speed, or E_ref(v) of the commanded planar speed
 GRAVITY = 9.81  # m/s^2, for the static stance share F_s = m g / 2
 LEVEL_FLOOR = -1.0  # lowest unclipped level the PID sees (a silent step would be -inf)
 
@@ -65,8 +75,12 @@ class CostConfig:
     force_time_s: T_F (s), acoustic only: a 50 N excess held this long costs as much as one
         touchdown at u^2 = sv.  slide_time_s: T_S (s), acoustic only, the same for sliding.
     e_ref: E_ref, acoustic only: mean step energy E_t of the loud reference (the first CNCP
-        policy at epsilon 1 and 2.25 m/s on scene_mjx; `quietpaw calibrate-cost`, docs/environment.md).
+        policy at epsilon 1 and 2.25 m/s on scene_mjx; `quietpaw calibrate-cost`, docs/environment.md);
+        with reference "speed", E_ref(1 m/s).
     delta_l_db: dL (dB), acoustic only: the knob's span; epsilon 0 asks for dL below E_ref.
+    reference: "constant" (E_ref at every speed) or "speed" (E_ref(v), see the module docstring).
+    ref_exponent: p of E_ref(v) (1), reference "speed" only.  ref_floor_mps: v_floor (m/s), the
+        speed below which E_ref(v) stays at E_ref(v_floor) (standing and turning in place).
     f_max: Fmax (N), monotone and literal only: 150 N, twice a trotting stance foot's load.
     """
 
@@ -82,16 +96,23 @@ class CostConfig:
     e_ref: float = 2.2
     delta_l_db: float = 20.0
     f_max: float = 150.0
+    reference: str = "constant"
+    ref_exponent: float = 1.75
+    ref_floor_mps: float = 0.3
 
     def __post_init__(self) -> None:
         if self.form not in COST_FORMS:
             raise ConfigError(f"cost.form: unknown form {self.form!r}; expected one of {list(COST_FORMS)}")
-        for name in ("sigma_force", "sigma_vel", "force_time_s", "slide_time_s", "e_ref", "delta_l_db", "f_max"):
+        if self.reference not in REFERENCES:
+            raise ConfigError(f"cost.reference: unknown reference {self.reference!r}; expected one of "
+                              f"{list(REFERENCES)}")
+        for name in ("sigma_force", "sigma_vel", "force_time_s", "slide_time_s", "e_ref", "delta_l_db", "f_max",
+                     "ref_floor_mps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
                                                                                      and value > 0):
                 raise ConfigError(f"cost.{name} = {value!r}: expected a positive finite number")
-        for name in ("l1", "l2", "l3", "l4"):
+        for name in ("l1", "l2", "l3", "l4", "ref_exponent"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
                                                                                      and value >= 0):
@@ -100,6 +121,14 @@ class CostConfig:
             raise ConfigError(f"cost: form {self.form} needs l1 + l2 <= 1, got l1={self.l1}, l2={self.l2}")
 
     # -- normalization (SPEC Sec. 2) ----------------------------------------------------
+    def reference_energy(self, speed=None):
+        """E_ref at commanded planar speeds `speed` (m/s; float or array): e_ref for reference
+        "constant" (or `speed` None), e_ref (max(v, v_floor) / 1 m/s)^p for reference "speed"."""
+        if self.reference == "constant" or speed is None:
+            return np.full(np.shape(speed), self.e_ref)
+        v = np.maximum(np.asarray(speed, dtype=np.float64), self.ref_floor_mps)
+        return self.e_ref * v ** self.ref_exponent
+
     @property
     def db_linear(self) -> bool:
         """True when the normalized cost is a dB level (acoustic), False when it is the mean c_t."""
@@ -233,16 +262,18 @@ def substep_cost(cfg: CostConfig, force: np.ndarray, contact: np.ndarray, v_impa
     raise ConfigError(f"substep_cost: form {cfg.form!r} has no per-substep [0, 1] cost; use step_cost")
 
 
-def step_cost(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, force: np.ndarray, dt: float
-              ) -> tuple[np.ndarray, np.ndarray]:
+def step_cost(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, force: np.ndarray, dt: float,
+              speed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The learner's per-step cost c_t (N,) and its per-substep parts (N, S).
 
-    acoustic: c_t = E_t / E_ref, the parts e_k / E_ref (summed over feet); monotone and
+    acoustic: c_t = E_t / E_ref(v_t), the parts e_k / E_ref(v_t) (summed over feet), v_t the
+    commanded planar speed `speed` (N,) m/s (unused by reference "constant"); monotone and
     literal: c_t = mean over substeps of Eq. (1), the parts its per-substep values.
     force (N, S, 4) is the contact force magnitude (monotone, literal).
     """
     if cfg.form == "acoustic":
-        parts = substep_energy(cfg, ev, contact, dt).sum(axis=-1) / cfg.e_ref
+        e_ref = cfg.reference_energy(speed)
+        parts = substep_energy(cfg, ev, contact, dt).sum(axis=-1) / np.reshape(e_ref, (-1, 1))
         return parts.sum(axis=1), parts
     parts = substep_cost(cfg, force, contact, ev.impact_speed)
     return parts.mean(axis=1), parts

@@ -227,8 +227,9 @@ class Go2Env:
         """c_t (N,) of Eq. (1) (SPEC Sec. 2) from every substep's foot events."""
         events = cost_mod.foot_events(sub.contact, sub.foot_vel, sub.normal_force, self.prev_contact,
                                       self.prev_foot_vel, self.engine.mass + self.payload, sub.ground_normal)
+        speed = np.hypot(self.commands[:, C.VX], self.commands[:, C.VY])  # E_ref(v) of the commanded speed
         cost, substep_cost = cost_mod.step_cost(self.cfg.cost, events, sub.contact, sub.contact_force,
-                                                self.engine.physics_dt)
+                                                self.engine.physics_dt, speed)
         self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
         self.last_events, self.last_substep_cost = events, substep_cost
         return cost
