@@ -14,7 +14,11 @@ for the full-model check) is POLICY itself when it holds one, else --export. It 
 3. with --grid-csv (a `quietpaw eval` table of the SPEC grid), whether at every speed c_hat
    and dB(A) never rise as epsilon falls (tolerances 0.02 and 0.5 dB) and no cell falls.
 
-and prints each criterion with its value and PASS or FAIL; the numbers go to OUT/knob.json.
+and prints each of those 12 criteria with its value and PASS or FAIL; the numbers go to
+OUT/knob.json. Beside them, counted apart, the recipe's own (SPEC Sec. 9): the knob at matched
+speed (epsilon 0 commanded at 1 m/s against epsilon 1 commanded to epsilon 0's achieved speed, at
+least 5 dB(A) quieter), the quiet end no louder than 75.9 dB(A) at 1 m/s, epsilon 0's tracking at
+most 0.25 m/s there and (with --grid-csv) at most 0.30 m/s from 0.5 to 1.5 m/s.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from quietpaw.evaluate.rollout_grid import GridConfig, evaluate_runs
 
 EPSILONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 COST_TOL, DB_TOL = 0.02, 0.5  # monotonicity tolerances: c_hat, dB(A)
+QUIET_END_DB_A = 75.9  # epsilon 0 at 1 m/s of the policy shipped from four chained runs: the recipe's ceiling
 
 
 def check(results: list, name: str, value: float, ok: bool) -> None:
@@ -40,15 +45,16 @@ def check(results: list, name: str, value: float, ok: bool) -> None:
     print(f"{'PASS' if ok else 'FAIL'}  {name}: {value:.3g}")
 
 
-def mjx_knob(policy: str, out: Path, episodes: int, results: list) -> list[dict]:
+def mjx_knob(policy: str, out: Path, episodes: int, results: list, recipe: list) -> list[dict]:
     grid = GridConfig(epsilons=EPSILONS, speeds=(1.0,), episodes=episodes, checkpoint="best", cost_form="acoustic")
     rows = evaluate_runs([policy], out / "vx1", grid, force=True, progress=False).rows
     by_eps = {r["epsilon"]: r for r in rows}
     lo, hi = by_eps[0.0], by_eps[1.0]
-    print("| epsilon | c_hat | level (dB re E_ref) | mic dB(A) | touchdown (m/s) | tracking (m/s) | falls |")
+    print("| epsilon | c_hat | level (dB re E_ref) | mic dB(A) | touchdown (m/s) | tracking (m/s) | speed (m/s) | "
+          "falls |")
     for r in rows:
         print(f"| {r['epsilon']:g} | {r['cost']:.3f} | {r['cost_db']:.1f} | {r['db_a']:.1f} | "
-              f"{r['touchdown_speed']:.2f} | {r['tracking_error']:.3f} | {r['fall_rate']:.2f} |")
+              f"{r['touchdown_speed']:.2f} | {r['tracking_error']:.3f} | {r['speed']:.2f} | {r['fall_rate']:.2f} |")
     mic = hi["db_a"] - lo["db_a"]
     level = hi["cost_db"] - lo["cost_db"]
     check(results, "scene_mjx 1 m/s: mic dB(A), epsilon 1 minus epsilon 0 (>= 8)", mic, mic >= 8.0)
@@ -61,7 +67,25 @@ def mjx_knob(policy: str, out: Path, episodes: int, results: list) -> list[dict]
           lo["tracking_error"] <= 0.30)
     falls = max(r["fall_rate"] for r in rows)
     check(results, "scene_mjx 1 m/s: fall rate, worst epsilon (0)", falls, falls == 0.0)
+    matched = matched_speed_knob(policy, out, episodes, lo)
+    rows.append(matched)
+    gap = matched["db_a"] - lo["db_a"]
+    check(recipe, f"matched speed: epsilon 1 at epsilon 0's achieved {lo['speed']:.2f} m/s minus epsilon 0 at 1 m/s, "
+          "dB(A) (>= 5)", gap, gap >= 5.0)
+    check(recipe, f"scene_mjx 1 m/s: epsilon 0 dB(A) (<= {QUIET_END_DB_A})", lo["db_a"], lo["db_a"] <= QUIET_END_DB_A)
+    check(recipe, "scene_mjx 1 m/s: tracking error at epsilon 0, m/s (<= 0.25)", lo["tracking_error"],
+          lo["tracking_error"] <= 0.25)
     return rows
+
+
+def matched_speed_knob(policy: str, out: Path, episodes: int, quiet: dict) -> dict:
+    """Epsilon 1 commanded to the speed the quiet end achieved (part of its quiet is being slower)."""
+    speed = round(max(quiet["speed"], 0.05), 2)
+    grid = GridConfig(epsilons=(1.0,), speeds=(speed,), episodes=episodes, checkpoint="best", cost_form="acoustic")
+    (row,) = evaluate_runs([policy], out / "matched", grid, force=True, progress=False).rows
+    print(f"matched speed: epsilon 1 commanded to {speed:g} m/s: {row['db_a']:.1f} dB(A), achieved "
+          f"{row['speed']:.2f} m/s (epsilon 0 at 1 m/s: {quiet['db_a']:.1f} dB(A) at {quiet['speed']:.2f} m/s)")
+    return {**row, "matched_to": "epsilon 0 at 1 m/s"}
 
 
 def full_model_knob(export: str, results: list) -> list[dict]:
@@ -74,7 +98,7 @@ def full_model_knob(export: str, results: list) -> list[dict]:
     return rows
 
 
-def grid_monotone(eval_csv: str, results: list) -> None:
+def grid_monotone(eval_csv: str, results: list, recipe: list) -> None:
     cells = defaultdict(list)
     for row in read_eval_csv(Path(eval_csv)):
         cells[(row.run, row.vx)].append(row)
@@ -94,6 +118,9 @@ def grid_monotone(eval_csv: str, results: list) -> None:
     check(results, f"grid: largest std of the mean of c_hat (< {COST_TOL})", max(sems),
           all(sem < COST_TOL for sem in sems))
     check(results, "grid: worst fall rate", max(falls), all(f == 0.0 for f in falls))
+    quiet = [r.tracking_error for r in every if r.epsilon == 0.0 and 0.5 <= r.vx <= 1.5]
+    check(recipe, "grid: worst tracking error at epsilon 0 from 0.5 to 1.5 m/s (<= 0.30)", max(quiet, default=math.nan),
+          bool(quiet) and max(quiet) <= 0.30)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,16 +134,18 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     export = args.export or (args.policy if (Path(args.policy) / "policy.onnx").exists() else None)
     results: list[dict] = []
-    record = {"policy": args.policy, "mjx_vx1": mjx_knob(args.policy, out, args.episodes, results)}
+    recipe: list[dict] = []
+    record = {"policy": args.policy, "mjx_vx1": mjx_knob(args.policy, out, args.episodes, results, recipe)}
     if export:
         record["full_vx1"] = full_model_knob(export, results)
     else:
         print("skipped the full-model check: no export (pass --export DIR)")
     if args.grid_csv:
-        grid_monotone(args.grid_csv, results)
-    record["criteria"] = results
+        grid_monotone(args.grid_csv, results, recipe)
+    record["criteria"], record["recipe_criteria"] = results, recipe
     save_json(out / "knob.json", record)
-    print(f"{sum(r['pass'] for r in results)}/{len(results)} criteria pass; numbers in {out / 'knob.json'}")
+    print(f"{sum(r['pass'] for r in results)}/{len(results)} criteria pass, and {sum(r['pass'] for r in recipe)}/"
+          f"{len(recipe)} of the recipe's; numbers in {out / 'knob.json'}")
     return 0 if all(r["pass"] for r in results) else 1
 
 

@@ -29,6 +29,7 @@ from quietpaw.learn.policy import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
+from quietpaw.task.kinematics import quat_rotate_inverse
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 SPEEDS = (0.5, 1.5)
@@ -64,19 +65,22 @@ def evaluated(runs, tmp_path_factory):
 
 def reference_episode(run_dir, epsilon, vx, episode):
     """The first episode of a direct single-environment rollout: normalized cost, mean tracking
-    error after settling (NaN if it ended before), touchdown speeds, in-contact substep forces, fell."""
+    error after settling (NaN if it ended before), touchdown speeds, in-contact substep forces, fell, and the
+    mean forward (body x) trunk speed over the tracking steps."""
     policy = load_policy(run_dir)
     cfg = policy.config.env.evaluation()
     cfg.episode_length_s = DURATION
     env = Go2Env(cfg, 1, seed=episode_seed(0, episode), num_threads=1)
     env.fix_commands(vx)
     obs, _ = env.reset()
-    tracking, impacts, forces = [], [], []
+    tracking, impacts, forces, speed = [], [], [], []
     for t in range(env.max_episode_steps):
         step = env.step(policy.act(obs, epsilon))
         obs = step.obs
         if t >= round(SETTLE / env.dt):
             tracking.append(float(step.info["tracking_error"][0]))
+            st = env.last_state
+            speed.append(float(quat_rotate_inverse(st.base_quat, st.base_lin_vel)[0, 0]))
         ev = env.last_events[0]
         impacts += list(ev.normal_speed[ev.touchdown])  # normal touchdown speeds
         sub = env.last_substeps
@@ -85,7 +89,8 @@ def reference_episode(run_dir, epsilon, vx, episode):
             break
     env.close()
     tracking = float(np.mean(tracking)) if tracking else math.nan
-    return float(step.info["episode_cost"][0]), tracking, impacts, forces, bool(step.info["fell"][0])
+    return (float(step.info["episode_cost"][0]), tracking, impacts, forces, bool(step.info["fell"][0]),
+            float(np.mean(speed)))
 
 
 def test_eval_csv_has_the_report_schema_and_one_row_per_cell(runs, evaluated):
@@ -119,6 +124,7 @@ def test_a_cell_matches_direct_single_env_rollouts(runs, evaluated, method, epsi
     assert float(row["cost_std"]) == pytest.approx(costs.std(), abs=1e-6)
     assert float(row["violation"]) == pytest.approx(np.maximum(costs - epsilon, 0).mean(), abs=1e-6)
     assert float(row["tracking_error"]) == pytest.approx(np.mean([e[1] for e in episodes]), abs=1e-6)
+    assert float(row["speed"]) == pytest.approx(np.mean([e[5] for e in episodes]), abs=1e-5)
     impacts = np.concatenate([e[2] for e in episodes])
     assert float(row["impact_speed_sq"]) == pytest.approx(np.mean(impacts ** 2), rel=1e-6)
     assert float(row["touchdown_speed"]) == pytest.approx(np.mean(impacts), rel=1e-6)

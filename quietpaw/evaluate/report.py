@@ -68,9 +68,10 @@ class EvalRow:
     cost_std: float = math.nan  # std of the normalized cost over the cell's episodes
     episodes: float = math.nan  # episodes in the cell
     fall_rate: float = math.nan  # fraction of the cell's episodes that fell
+    speed: float = math.nan  # achieved forward speed after settling (m/s)
 
 
-OPTIONAL_COLUMNS = ("cost_db", "db_a", "touchdown_speed", "cadence", "cost_std", "episodes", "fall_rate")
+OPTIONAL_COLUMNS = ("cost_db", "db_a", "touchdown_speed", "cadence", "cost_std", "episodes", "fall_rate", "speed")
 REQUIRED_COLUMNS = tuple(f.name for f in fields(EvalRow) if f.name not in OPTIONAL_COLUMNS)
 _TEXT_COLUMNS = ("run", "method", "terrain")
 

@@ -43,7 +43,7 @@ TOP_FRACTION = 0.1  # impact_force_top10: mean of this top fraction of in-contac
 COLUMNS = (  # eval.csv, in this order
     "run", "method", "seed", "terrain", "epsilon", "cost_weight", "vx", "episodes", "cost", "cost_std", "cost_db",
     "violation", "tracking_error", "tracking_error_std", "fall_rate", "touchdown_speed", "cadence",
-    "impact_speed_sq", "impact_force_top10", "db_a",
+    "impact_speed_sq", "impact_force_top10", "db_a", "speed",
 )
 AVERAGED = ("cost", "cost_db", "violation", "tracking_error", "fall_rate", "touchdown_speed", "cadence",
             "impact_speed_sq", "impact_force_top10", "db_a")  # summary.json: means over a run's cells
@@ -258,6 +258,7 @@ class FirstEpisodes:
         self.mean_cost = np.full(n, np.nan)  # episode mean of the per-step cost c_t
         self.fell = np.zeros(n, dtype=bool)  # ended before the time limit
         self.tracking_sum, self.tracking_steps = np.zeros(n), np.zeros(n)
+        self.speed_sum = np.zeros(n)  # forward trunk speed, summed over the tracking steps
         # normal touchdown speeds: their sum, sum of squares and count
         self.normal_sum, self.impact_sq_sum, self.touchdowns = np.zeros(n), np.zeros(n), np.zeros(n)
         self.forces = np.full((n, steps * subs * 4), np.nan, dtype=np.float32)
@@ -278,6 +279,7 @@ class FirstEpisodes:
         self.fell[ended] = ~step.time_out.numpy()[ended]
         if t >= self.settle_steps:
             self.tracking_sum[rec] += step.info["tracking_error"].numpy()[rec]
+            self.speed_sum[rec] += step.info["forward_speed"].numpy()[rec]
             self.tracking_steps[rec] += 1
         sub, ev = env.last_substeps, env.last_events
         u = ev.normal_speed[rec]
@@ -364,6 +366,7 @@ def cell_metrics(first: FirstEpisodes, envs: np.ndarray, epsilon: float, grid: G
     cost = first.cost[envs]
     with np.errstate(invalid="ignore", divide="ignore"):
         tracking = first.tracking_sum[envs] / first.tracking_steps[envs]  # NaN: ended before settling
+        speed = first.speed_sum[envs] / first.tracking_steps[envs]
     forces = first.forces[envs].ravel()
     forces = np.sort(forces[np.isfinite(forces)].astype(np.float64))
     top = forces[-max(1, math.ceil(TOP_FRACTION * forces.size)):] if forces.size else forces
@@ -385,6 +388,7 @@ def cell_metrics(first: FirstEpisodes, envs: np.ndarray, epsilon: float, grid: G
         "impact_speed_sq": float(first.impact_sq_sum[envs].sum() / touchdowns) if touchdowns else math.nan,
         "impact_force_top10": float(top.mean()) if top.size else math.nan,
         "db_a": float(db),
+        "speed": _mean(speed),  # achieved forward speed (m/s), over the same steps as the tracking error
     }
 
 

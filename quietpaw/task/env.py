@@ -155,6 +155,7 @@ class Go2Env:
         done = fell | stalled | time_out | diverged
         self.episodes.add(cost, reward, tracking, scaled)
         info = {"tracking_error": torch.from_numpy(tracking.astype(np.float32)),
+                "forward_speed": torch.from_numpy(kin.lin_vel_b[:, 0].astype(np.float32)),  # trunk, body x (m/s)
                 "diverged": int(diverged.sum()), "nan_actions": nan_actions, "episode": {}}
         episode_mean_cost = np.full(self.num_envs, np.nan)  # mean c_t of the episodes that ended
         ids = np.flatnonzero(done)
