@@ -1,8 +1,13 @@
-"""`quietpaw play`: a policy in the interactive MuJoCo viewer, epsilon and speed changed live (SPEC Sec. 1, job 3)."""
+"""`quietpaw play`: a policy in the interactive MuJoCo viewer or a browser, epsilon and speed changed live
+(SPEC Sec. 1, job 3)."""
 
 from __future__ import annotations
 
 import argparse
+import signal
+import threading
+
+DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8080
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,19 +24,50 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--epsilon", type=float, default=0.5, help="epsilon at the start, in [0, 1] (default: 0.5)")
     p.add_argument("--vx", type=float, default=1.0, help="forward-speed command at the start, m/s (default: 1.0)")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads (default: 1)")
+    p.add_argument("--surface", default="hard", help="floor the noise readout hears: hard, wood, rubber or carpet "
+                                                     "(default: hard)")
+    web = p.add_argument_group("browser viewer (docs/viewer.md)")
+    web.add_argument("--web", action="store_true",
+                     help="serve the viewer to a browser instead of opening a window (no display needed): sliders "
+                          "for epsilon and the velocity command, pause, reset, floor, noise meter and plot")
+    web.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
+    web.add_argument("--fps", type=float, default=25.0,
+                     help="robot poses sent to the page per second (default: 25; fewer for a slow link or browser)")
+    web.add_argument("--host", default=DEFAULT_HOST,
+                     help=f"address to listen on (default: {DEFAULT_HOST}, this machine only; reach it from "
+                          "another with SSH port forwarding. 0.0.0.0 serves every network interface: anyone who "
+                          "can reach the machine can then steer the robot)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from quietpaw.audio.synth import get_surface
     from quietpaw.demo.play import PlaySession, run_viewer
     from quietpaw.demo.policies import load_play_policy
+    from quietpaw.demo.web import WebConfig, check_address, serve
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
+    get_surface(args.surface)
+    if args.web:
+        check_address(args.host, args.port)  # before the policy loads: a busy port is said at once
+        WebConfig(host=args.host, port=args.port, frame_hz=args.fps)
     torch.set_num_threads(args.torch_threads)
     policy = load_play_policy(args.policy)
-    print(f"playing {policy.description}")
-    run_viewer(PlaySession(policy, epsilon=args.epsilon, vx=args.vx))
+    print(f"playing {policy.description}", flush=True)
+    session = PlaySession(policy, epsilon=args.epsilon, vx=args.vx, surface=args.surface)
+    if not args.web:
+        run_viewer(session)
+        return 0
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C or a kill: leave the loop, stop the server
+        signal.signal(sig, lambda signum, frame: stop.set())
+    try:
+        serve(session, WebConfig(host=args.host, port=args.port, frame_hz=args.fps), stop,
+              on_ready=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
+    finally:
+        session.close()
+    print("stopped", flush=True)
     return 0

@@ -1,10 +1,12 @@
 """`quietpaw play` (SPEC Sec. 1, job 3; paper Sec. III-B: one policy, epsilon an input changed at run time).
 
 `PlaySession` is the interactive loop without its window: one Go2 driven by a policy in the
-evaluation environment, keys (queued from the viewer's thread, applied before the next policy
-step) change epsilon and the velocity command live, and a readout gives the current noise
-cost: the normalized cost c_hat (SPEC Sec. 2) of the last second and of the episode so far.
-`run_viewer` shows a session in MuJoCo's passive viewer in real time.
+evaluation environment, keys or requests (queued from a viewer's thread, applied before the next
+policy step) change epsilon, the velocity command and the floor live, and a readout gives the
+current noise: the normalized cost c_hat (SPEC Sec. 2) of the last second and of the episode so
+far, and the simulated microphone's dB(A) over the last second (SPEC Sec. 5) on the chosen floor.
+`run_viewer` shows a session in MuJoCo's passive viewer in real time; `quietpaw.demo.web` serves
+one to a browser.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import mujoco
 import numpy as np
 import torch
 
+from quietpaw.audio.level_source import SimulatedMic
+from quietpaw.audio.synth import SURFACES, step_log_arrays
 from quietpaw.config import ConfigError
 from quietpaw.demo.policies import PlayPolicy
 from quietpaw.task import commands as C
@@ -31,29 +35,36 @@ KEY_SPACE, KEY_BACKSPACE, KEY_RIGHT, KEY_LEFT, KEY_DOWN, KEY_UP, KEY_PAGE_UP, KE
 EPSILON_STEP = 0.1
 VX_STEP = 0.25  # m/s
 YAW_STEP = 0.2  # rad/s
-COST_WINDOW_S = 1.0  # the readout's recent-cost window
-PLAY_EPISODE_S = 3600.0  # no time-out while playing; a fall still restarts the episode
+COST_WINDOW_S = 1.0  # the readout's recent-cost and microphone window
+PLAY_EPISODE_S = 3600.0  # no time-out while playing on flat ground; a fall still restarts the episode
 KEYS_HELP = "PgUp/PgDn epsilon, Up/Down vx, Left/Right yaw, Space pause, Backspace restart"
+REQUESTS = ("epsilon", "vx", "vy", "yaw_rate", "paused", "surface", "restart")  # what `request` may change
 
 
 class PlaySession:
     """One Go2 under `policy`, commanded live; call `step()` once per policy period."""
 
     def __init__(self, policy: PlayPolicy, epsilon: float = 0.5, vx: float = 1.0, yaw_rate: float = 0.0,
-                 seed: int = 0) -> None:
+                 seed: int = 0, vy: float = 0.0, surface: str = "hard") -> None:
         if not (isinstance(epsilon, (int, float)) and 0.0 <= epsilon <= 1.0):
             raise ConfigError(f"epsilon = {epsilon!r}: expected a value in [0, 1]")
         cfg = policy.env.evaluation()
-        cfg.episode_length_s = PLAY_EPISODE_S
+        if cfg.terrain == "flat":  # rough ground keeps the trained episodes: its field holds no longer walk
+            cfg.episode_length_s = PLAY_EPISODE_S
+        cfg.stall_s = 0.0  # standing still under a strict epsilon is for the user to see, not an episode end
         cfg.cost = measured_with(cfg.cost)  # noise as the demo measures it, whatever the policy trained on
-        self.vx_range, self.yaw_range = tuple(cfg.commands.vx), tuple(cfg.commands.yaw_rate)
-        for name, value, (lo, hi), unit in (("vx", vx, self.vx_range, "m/s"),
+        self.vx_range, self.vy_range = tuple(cfg.commands.vx), tuple(cfg.commands.vy)
+        self.yaw_range = tuple(cfg.commands.yaw_rate)
+        for name, value, (lo, hi), unit in (("vx", vx, self.vx_range, "m/s"), ("vy", vy, self.vy_range, "m/s"),
                                             ("yaw_rate", yaw_rate, self.yaw_range, "rad/s")):
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ConfigError(f"{name} = {value!r}: expected a command in the trained range "
                                   f"[{lo:g}, {hi:g}] {unit}")
         self.policy = policy
-        self.epsilon, self.vx, self.yaw_rate = float(epsilon), float(vx), float(yaw_rate)
+        self.epsilon, self.vx, self.vy, self.yaw_rate = float(epsilon), float(vx), float(vy), float(yaw_rate)
+        self.mic = SimulatedMic(COST_WINDOW_S, surface)  # ValueError names an unknown floor
+        self.surface = surface
+        self.clock_s = 0.0  # simulated time since the session began (the microphone's clock), s
         self.paused = False
         self.falls = 0
         self.env = Go2Env(cfg, 1, seed=seed, num_threads=1)
@@ -63,55 +74,79 @@ class PlaySession:
             if name == "command":
                 self._command_obs = slice(start, start + size)
             start += size
-        self._keys: queue.SimpleQueue[int] = queue.SimpleQueue()
+        self._inputs: queue.SimpleQueue[int | dict] = queue.SimpleQueue()
         self._recent: deque[float] = deque(maxlen=max(1, round(COST_WINDOW_S / self.dt)))
         self.restart()
 
     # -- input -------------------------------------------------------------------------
     def press(self, keycode: int) -> None:
         """Queue a key (safe to call from the viewer's thread); applied by the next `step()`."""
-        self._keys.put(int(keycode))
+        self._inputs.put(int(keycode))
 
-    def _apply_keys(self) -> None:
-        command_changed = False
-        while not self._keys.empty():
-            key = self._keys.get()
-            if key in (KEY_PAGE_UP, KEY_PAGE_DOWN) and self.policy.conditioned:
-                step = EPSILON_STEP if key == KEY_PAGE_UP else -EPSILON_STEP
-                self.epsilon = round(min(max(self.epsilon + step, 0.0), 1.0), 6)
-            elif key in (KEY_UP, KEY_DOWN):
-                step = VX_STEP if key == KEY_UP else -VX_STEP
-                self.vx = round(min(max(self.vx + step, self.vx_range[0]), self.vx_range[1]), 6)
-                command_changed = True
-            elif key in (KEY_LEFT, KEY_RIGHT):  # left turns left: positive yaw rate
-                step = YAW_STEP if key == KEY_LEFT else -YAW_STEP
-                self.yaw_rate = round(min(max(self.yaw_rate + step, self.yaw_range[0]), self.yaw_range[1]), 6)
-                command_changed = True
-            elif key == KEY_SPACE:
-                self.paused = not self.paused
-            elif key == KEY_BACKSPACE:
-                self.restart()
-        if command_changed:
+    def request(self, **changes) -> None:
+        """Queue absolute changes (safe from any thread), applied by the next `step()`: epsilon, vx, vy,
+        yaw_rate (clamped to [0, 1] and the trained ranges), paused, surface (a floor of
+        `quietpaw.audio.synth.SURFACES`), restart=True (a fresh episode)."""
+        unknown = sorted(set(changes) - set(REQUESTS))
+        if unknown:
+            raise ValueError(f"request {unknown}: expected some of {', '.join(REQUESTS)}")
+        if "surface" in changes and changes["surface"] not in SURFACES:
+            raise ValueError(f"surface {changes['surface']!r} is not one of {sorted(SURFACES)}")
+        self._inputs.put(dict(changes))
+
+    def _key_changes(self, key: int) -> dict:
+        if key in (KEY_PAGE_UP, KEY_PAGE_DOWN):
+            return {"epsilon": self.epsilon + (EPSILON_STEP if key == KEY_PAGE_UP else -EPSILON_STEP)}
+        if key in (KEY_UP, KEY_DOWN):
+            return {"vx": self.vx + (VX_STEP if key == KEY_UP else -VX_STEP)}
+        if key in (KEY_LEFT, KEY_RIGHT):  # left turns left: positive yaw rate
+            return {"yaw_rate": self.yaw_rate + (YAW_STEP if key == KEY_LEFT else -YAW_STEP)}
+        if key == KEY_SPACE:
+            return {"paused": not self.paused}
+        return {"restart": True} if key == KEY_BACKSPACE else {}
+
+    def _apply_inputs(self) -> None:
+        command_changed = restart = False
+        while not self._inputs.empty():
+            item = self._inputs.get()
+            changes = self._key_changes(item) if isinstance(item, int) else item
+            if "epsilon" in changes and self.policy.conditioned:
+                self.epsilon = round(min(max(float(changes["epsilon"]), 0.0), 1.0), 6)
+            for name, (lo, hi) in (("vx", self.vx_range), ("vy", self.vy_range), ("yaw_rate", self.yaw_range)):
+                if name in changes:
+                    setattr(self, name, round(min(max(float(changes[name]), lo), hi), 6))
+                    command_changed = True
+            if "paused" in changes:
+                self.paused = bool(changes["paused"])
+            if "surface" in changes and changes["surface"] != self.surface:
+                self.surface = changes["surface"]
+                self.mic = SimulatedMic(COST_WINDOW_S, self.surface)
+                self.mic.restart(self.clock_s)  # a window heard on one floor only
+            restart |= bool(changes.get("restart"))
+        if restart:
+            self.restart()
+        elif command_changed:
             self._set_command()
 
     def _set_command(self) -> None:
         # Resets inside Go2Env restore the fixed command, so hold it there; the observation
         # already computed for the next step gets the new command too.
-        self.env.fix_commands(self.vx, 0.0, self.yaw_rate)
+        self.env.fix_commands(self.vx, self.vy, self.yaw_rate)
         self.obs[:, self._command_obs] = torch.from_numpy(self.env.commands.astype(np.float32))
 
     # -- stepping ----------------------------------------------------------------------
     def restart(self) -> None:
         """A fresh episode at the current commands."""
-        self.env.fix_commands(self.vx, 0.0, self.yaw_rate)
+        self.env.fix_commands(self.vx, self.vy, self.yaw_rate)
         self.obs = self.env.reset()[0]
         self.time_s = 0.0
         self._recent.clear()
+        self.mic.restart(self.clock_s)
         self._episode_cost, self._episode_steps = 0.0, 0
 
     def step(self) -> bool:
-        """Apply queued keys, then one policy step unless paused; True if the robot moved."""
-        self._apply_keys()
+        """Apply queued inputs, then one policy step unless paused; True if the robot moved."""
+        self._apply_inputs()
         if self.paused:
             return False
         eps = torch.full((1,), self.epsilon, dtype=torch.float32)
@@ -119,15 +154,26 @@ class PlaySession:
         self.obs = result.obs
         cost = float(result.cost[0])
         self._recent.append(cost)
+        self._hear()
         self.time_s += self.dt
-        if bool(result.info["fell"][0]):  # the environment has already reset itself
-            self.falls += 1
+        self.clock_s += self.dt
+        if bool(result.done[0]):  # a fall or a time-out: the environment has already reset itself
+            self.falls += int(result.info["fell"][0])
             self._episode_cost, self._episode_steps = 0.0, 0
             self.time_s = 0.0
+            self.mic.restart(self.clock_s)
         else:
             self._episode_cost += cost
             self._episode_steps += 1
         return True
+
+    def _hear(self) -> None:
+        """The last policy step's footsteps into the microphone (the trunk held over the substeps, as
+        `quietpaw.demo.clip` records it)."""
+        sub = self.env.last_substeps
+        base = np.broadcast_to(self.env.last_state.base_pos[:, None], sub.foot_pos.shape[:2] + (3,))
+        arrays = step_log_arrays(self.env.last_events, sub.foot_pos, base)
+        self.mic.hear(self.clock_s, self.env.engine.physics_dt, {key: value[0] for key, value in arrays.items()})
 
     # -- what the screen shows -------------------------------------------------------------
     @property
@@ -142,9 +188,19 @@ class PlaySession:
             return math.nan
         return float(self.env.cfg.cost.normalized(self._episode_cost / self._episode_steps))
 
+    @property
+    def level_db(self) -> float | None:
+        """The microphone's footstep L_Aeq over the last COST_WINDOW_S, dB(A) (-inf: silent; None: less
+        than a window heard since the last restart, fall or change of floor)."""
+        return self.mic.level_db(self.clock_s)
+
     def measured_vx(self) -> float:
+        return float(self.measured_velocity()[0])
+
+    def measured_velocity(self) -> np.ndarray:
+        """The trunk's velocity in its own frame (vx, vy, vz), m/s."""
         state = self.env.engine.state()
-        return float(quat_rotate_inverse(state.base_quat, state.base_lin_vel)[0, 0])
+        return quat_rotate_inverse(state.base_quat, state.base_lin_vel)[0]
 
     def readout(self) -> tuple[str, str]:
         """(labels, values): the two columns of the viewer's text overlay."""
@@ -152,6 +208,7 @@ class PlaySession:
         rows = (("epsilon", eps), ("vx command", f"{self.env.commands[0, C.VX]:.2f} m/s"),
                 ("vx measured", f"{self.measured_vx():.2f} m/s"), ("yaw rate", f"{self.yaw_rate:.2f} rad/s"),
                 (f"cost ({COST_WINDOW_S:g} s)", _fmt(self.recent_cost)), ("episode cost", _fmt(self.episode_cost)),
+                (f"level ({COST_WINDOW_S:g} s, {self.surface})", format_level(self.level_db)),
                 ("time", f"{self.time_s:.1f} s" + ("  PAUSED" if self.paused else "")), ("falls", str(self.falls)),
                 ("keys", KEYS_HELP))
         return "\n".join(r[0] for r in rows), "\n".join(r[1] for r in rows)
@@ -170,6 +227,13 @@ class PlaySession:
 
 def _fmt(value: float) -> str:
     return f"{value:.4f}" if math.isfinite(value) else "—"
+
+
+def format_level(level_db: float | None) -> str:
+    """A microphone reading as the screens show it."""
+    if level_db is None:
+        return "—"
+    return f"{level_db:.1f} dB(A)" if math.isfinite(level_db) else "silent"
 
 
 def run_viewer(session: PlaySession) -> None:
