@@ -378,8 +378,14 @@ def test_link_maps_motors_by_name_and_sends_nothing_non_finite():
         state = msgs.LowState_(tick=5)
         for slot in range(12):
             state.motor_state[slot].q = 0.25 * slot - 1.0  # exact in float32
+        state.crc = msgs.low_state_crc(state) ^ 1  # damaged on the way: dropped and counted
+        state_writer.write(state)
+        time.sleep(0.3)
+        assert link.poll_state() is None and link.bad_crc == link.bad_crc_run == 1
+        state.crc = msgs.low_state_crc(state)
         state_writer.write(state)
         got = link.wait_state(5.0)
+        assert link.bad_crc == 1 and link.bad_crc_run == 0
         np.testing.assert_array_equal(got.q, [0.25 * slot - 1.0 for slot in SLOT_OF_ACTION])
 
         q = 0.125 * np.arange(12)

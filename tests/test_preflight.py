@@ -5,7 +5,6 @@ simulated Go2 that never sees a command writer."""
 
 import gc
 import json
-import math
 import shutil
 import signal
 import time
@@ -21,7 +20,6 @@ from quietpaw.deploy.export import with_metadata
 from quietpaw.deploy.preflight import check_preflight, run_preflight
 from quietpaw.deploy.safety import RateLimit, SafetyConfig, clamp_targets, inner_limits
 
-from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, _preflight, run_deploy  # noqa: E402
@@ -170,10 +168,11 @@ def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, 
              (_copy(tmp_path, "huge", onnx=_huge_output_onnx(obs_dim)), "actions reach 1e\\+30, outside action_clip"),
              (_copy(tmp_path, "height", lambda m: m["command_defaults"].__setitem__(9, 1.0)), "body_height = 1"),
              (_copy(tmp_path, "gait", lambda m: (m["gait"].update(frequency_hz=1000.0),
-                                                 m["command_defaults"].__setitem__(3, 1000.0))), "gait_frequency = 1000"),
+                                                 m["command_defaults"].__setitem__(3, 1000.0))),
+              "gait_frequency = 1000"),
              (_copy(tmp_path, "kp", lambda m: m.update(kp=[1e-300] * 12)), "kp of FL_hip_joint = 1e-300"),
              (narrow, "no wider than twice the safety margin")]
-    domain_id = DOMAIN + 4
+    domain_id = DOMAIN + 5  # test_deploy's tests take DOMAIN .. DOMAIN + 4 in this process
     report = tmp_path / "robot.json"
     robot = _robot(domain_id, report)
     try:

@@ -141,6 +141,9 @@ class RobotState:
     received: float  # monotonic time of reception (s)
 
 
+# This many rt/lowstate samples in a row with a wrong CRC trip damping: 10 ms at the robot's 500 Hz, 50 ms at
+# 100 Hz, before the stale-state watchdog's 100 ms would.
+BAD_CRC_RUN = 5
 STICK_DEADZONE = 0.05  # stick deflections below this are read as zero (a resting stick is not exactly 0)
 TARGET_STEP_DB = 1.0  # with a governor, +/- and the pad move the dB target by this
 KEY_STEPS = {"w": (0, 0.1), "s": (0, -0.1), "a": (1, 0.1), "d": (1, -0.1), "q": (2, 0.2), "e": (2, -0.2)}
@@ -311,10 +314,22 @@ class DdsLink:
         self._request_id = time.monotonic_ns()
         self.latest: RobotState | None = None
         self.sent = 0
+        self.bad_crc = 0  # rt/lowstate samples dropped for a wrong CRC
+        self.bad_crc_run = 0  # of them in a row, up to the newest sample
 
     def poll_state(self) -> RobotState | None:
-        """The newest state (taking any that arrived since the last call)."""
-        samples = [s for s in self.state_reader.take(N=16) if isinstance(s, self.msgs.LowState_)]
+        """The newest intact state (taking any that arrived since the last call); a sample whose CRC is
+        wrong is dropped and counted (`bad_crc`, `bad_crc_run`)."""
+        samples = []
+        for s in self.state_reader.take(N=16):
+            if not isinstance(s, self.msgs.LowState_):
+                continue
+            if self.msgs.low_state_crc(s) != s.crc:
+                self.bad_crc += 1
+                self.bad_crc_run += 1
+                continue
+            self.bad_crc_run = 0
+            samples.append(s)
         if samples:
             s, slots = samples[-1], self.slots
             motors = [s.motor_state[k] for k in slots]
@@ -548,10 +563,13 @@ def _control(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfi
         start = next_tick = time.monotonic()
         try:
             while True:
-                now = time.monotonic()
+                state = link.poll_state()
+                now = time.monotonic()  # after the state arrived: its age is never negative
                 for key in keys.pending() if keys else ():
                     controller.on_key(key, now)
-                state = link.poll_state()
+                if link.bad_crc_run >= BAD_CRC_RUN:
+                    controller.damp(now, f"corrupt state: {link.bad_crc_run} rt/lowstate samples in a row failed "
+                                         f"their CRC ({link.bad_crc} in all)")
                 level = None
                 if mic is not None and controller.mode is Mode.POLICY:
                     if not heard_policy:
@@ -564,7 +582,7 @@ def _control(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfi
                     for t, what in controller.governor.events[reported:]:  # the operator hears it at once
                         print(f"{t - start:8.2f} s  governor: {what}", flush=True)
                     reported = len(controller.governor.events)
-                if controller.mode is Mode.DAMPING and controller.reason.startswith("stale"):
+                if controller.mode is Mode.DAMPING and controller.reason.startswith(("stale", "corrupt")):
                     break
                 if cfg.duration_s is not None and now - start >= cfg.duration_s:
                     controller.damp(now, "end of run")
@@ -584,6 +602,8 @@ def _control(policy: ExportedPolicy, controller: Go2Controller, cfg: BridgeConfi
         _send_damping(link, controller, cfg.safety.exit_damping_s, dt)
         events = [(t - start, mode, why) for t, mode, why in controller.events]
         spoken = [] if controller.governor is None else [(t - start, what) for t, what in controller.governor.events]
+        if link.bad_crc:
+            print(f"{link.bad_crc} rt/lowstate samples dropped for a wrong CRC", flush=True)
         return DeployResult(events, link.sent, controller.reason, log, spoken)
     finally:
         if keys is not None:

@@ -26,7 +26,8 @@ all `@final` structs. The layout (from the Unitree IDL, `unitree_go/msg/*.idl`):
                 temperature_ntc2 u8, power_v f32, power_a f32, fan_frequency u16[4],
                 reserve u32, crc u32
 
-**CRC.** The robot drops a LowCmd whose `crc` is wrong. The SDK computes it with `crc32_core`
+**CRC.** The robot drops a LowCmd whose `crc` is wrong, and the bridge a LowState_ whose `crc` is (the same
+algorithm over its 1180-byte C struct, `low_state_crc`). The SDK computes it with `crc32_core`
 over the command's in-memory C struct (little-endian, natural alignment: 812 bytes) read as
 32-bit words, all but the last (the crc itself, 202 words): CRC-32 with polynomial 0x04C11DB7,
 initial value 0xFFFFFFFF, no reflection, no final xor, each word fed most significant bit
@@ -302,6 +303,31 @@ def low_cmd_crc(cmd: LowCmd_) -> int:
     return crc32_core(pack_low_cmd(cmd)[:-4])
 
 
+# The C struct of LowState_ (little-endian, natural alignment): 1180 bytes, the crc in the last 4.
+_LOWSTATE_C_LAYOUT = struct.Struct("<2B2B2I2IH2x" + "13fB3x" + "B3x7fB3x3I" * NUM_MOTOR_SLOTS + "4BiH4B15H"
+                                   + "8hI41B3xf2B2x2f4H2I")
+assert _LOWSTATE_C_LAYOUT.size == 1180
+
+
+def pack_low_state(s: LowState_) -> bytes:
+    """The state as the robot's C struct (1180 bytes), the layout its CRC is computed on."""
+    imu = s.imu_state
+    values = [*s.head, s.level_flag, s.frame_reserve, *s.sn, *s.version, s.bandwidth, *imu.quaternion,
+              *imu.gyroscope, *imu.accelerometer, *imu.rpy, imu.temperature]
+    for m in s.motor_state:
+        values += [m.mode, m.q, m.dq, m.ddq, m.tau_est, m.q_raw, m.dq_raw, m.ddq_raw, m.temperature, m.lost, *m.reserve]
+    b = s.bms_state
+    values += [b.version_high, b.version_low, b.status, b.soc, b.current, b.cycle, *b.bq_ntc, *b.mcu_ntc,
+               *b.cell_vol, *s.foot_force, *s.foot_force_est, s.tick, *s.wireless_remote, s.bit_flag, s.adc_reel,
+               s.temperature_ntc1, s.temperature_ntc2, s.power_v, s.power_a, *s.fan_frequency, s.reserve, s.crc]
+    return _LOWSTATE_C_LAYOUT.pack(*values)
+
+
+def low_state_crc(s: LowState_) -> int:
+    """The crc a LowState_ carries in `s.crc` when it arrived intact."""
+    return crc32_core(pack_low_state(s)[:-4])
+
+
 # -- the wireless remote inside LowState_ -----------------------------------------------------
 KEYS = ("R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X", "Y", "up", "right", "down", "left")
 _REMOTE = struct.Struct("<2BH5f16x")
@@ -335,14 +361,16 @@ _INTERFACE_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123
 
 def dds_config(interface: str) -> str:
     """Cyclone DDS configuration bound to network interface `interface` (the robot's: e.g. eth0).
-    On the loopback interface (a simulated robot on this machine) multicast is off and discovery
-    goes to 127.0.0.1."""
+    On the loopback interface (a simulated robot on this machine) discovery goes both ways: by
+    multicast, which Linux's lo carries though it does not flag it, as the Unitree SDK's own
+    `ChannelFactoryInitialize(0, "lo")` discovers (what SDK-based simulators use), and by unicast to
+    127.0.0.1, for a peer that has multicast off."""
     if not interface or not set(interface) <= _INTERFACE_CHARS:
         raise ValueError(f"network interface {interface!r}: expected a name such as eth0 or lo")
     general = f'<Interfaces><NetworkInterface name="{interface}"/></Interfaces>'
     discovery = ""
     if interface == "lo":
-        general += "<AllowMulticast>false</AllowMulticast>"
+        general = f'<Interfaces><NetworkInterface name="{interface}" multicast="true"/></Interfaces>'
         discovery = ("<Discovery><ParticipantIndex>auto</ParticipantIndex>"
                      '<Peers><Peer address="127.0.0.1"/></Peers></Discovery>')
     return f'<CycloneDDS><Domain Id="any"><General>{general}</General>{discovery}</Domain></CycloneDDS>'

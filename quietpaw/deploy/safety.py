@@ -157,7 +157,8 @@ def tilt(gravity_b: np.ndarray) -> float:
 
 
 class Watchdog:
-    """Trips when the newest state is older than `timeout` s or its tick stopped advancing."""
+    """Trips when the newest state is older than `timeout` s or its tick stopped advancing. The age is
+    the sample's: the time since the state in use (the newest tick) arrived, never the loop's timing."""
 
     def __init__(self, timeout: float) -> None:
         self.timeout = timeout

@@ -216,6 +216,7 @@ class SimGo2:
         ly = _value_at(self.cfg.remote_ly, None if self.report.first_command_at is None
                        else t - self.report.first_command_at)
         s.wireless_remote = msgs.Remote(ly=ly).encode()
+        s.crc = msgs.low_state_crc(s)
         self.state_writer.write(s)
 
     # -- main loop -------------------------------------------------------------------------

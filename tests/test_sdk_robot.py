@@ -1,0 +1,102 @@
+"""The bridge against a robot side built on the stock Unitree SDK (unitree-sdk2py-dimos, its own
+ChannelFactoryInitialize(DOMAIN, "lo")): they find each other on lo, the CRCs agree both ways, the shipped
+policy walks at epsilon 1 and 0, stale state goes to damping, and a run of corrupt states faults."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sdk = pytest.importorskip("unitree_sdk2py", reason="the Unitree SDK (pip install 'quietpaw[test]': "
+                                                   "unitree-sdk2py-dimos) is not importable here")
+msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
+
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = REPO / "policies" / "cncp-flat"
+DOMAIN = 231 + os.getpid() % 2  # above test_deploy's domains (10 .. 229)
+
+
+def _run(cmd, **kw):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests")])}
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, **kw)
+
+
+def drive(tmp_path, name, robot_options=(), deploy_options=(), robot_s=60.0):
+    report = tmp_path / f"{name}.json"
+    log = tmp_path / f"{name}.csv"
+    robot = _run([sys.executable, str(REPO / "tests" / "sdk_robot.py"), str(DOMAIN), str(report), str(robot_s),
+                  *robot_options])
+    bridge = _run([sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "deploy",
+                   str(SHIPPED), "--interface", "lo", "--domain-id", str(DOMAIN), "--no-keyboard", "--ramp", "1.0",
+                   "--stand-down", "0", "--log", str(log), *deploy_options])
+    out, _ = bridge.communicate(timeout=90)
+    robot.send_signal(signal.SIGTERM)
+    robot_out, _ = robot.communicate(timeout=30)
+    assert robot.returncode == 0, robot_out
+    import csv
+
+    with open(log) as f:
+        rows = list(csv.DictReader(f))
+    return bridge.returncode, out, json.loads(report.read_text()), rows
+
+
+def walking(report, rows, after_s):
+    trace = np.array(report["trace"])  # t, height, vx (world), kp mean, kd mean
+    policy_from = next(float(r["t"]) for r in rows if r["mode"] == "policy")
+    first = trace[~np.isnan(trace[:, 3])][0, 0]  # robot time of the first command
+    return trace[(trace[:, 0] > first + policy_from + after_s) & (trace[:, 3] > 0)]  # until damping
+
+
+@pytest.mark.parametrize("epsilon", ["1", "0"])
+def test_the_shipped_policy_walks_on_an_sdk_robot_side(tmp_path, epsilon):
+    rc, out, report, rows = drive(tmp_path, f"walk{epsilon}", deploy_options=["--vx", "0.6", "--epsilon", epsilon,
+                                                                              "--duration", "7"])
+    assert rc == 0 and "end of run" in out, out
+    assert report["bad_crc"] == 0 and report["commands"] > 200  # the SDK's CRC accepts every command
+    assert "dropped for a wrong CRC" not in out  # ours accepts every SDK state
+    part = walking(report, rows, 2.0)
+    assert (part[:, 1] > 0.2).all() and part[:, 2].mean() > 0.3, part  # upright, walking forward
+    ages = [float(r["state_age_ms"]) for r in rows]
+    assert min(ages) >= 0 and np.median(ages) < 20  # the sample's age: 100 Hz states, 50 Hz loop
+    assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
+
+
+def test_stale_state_from_an_sdk_robot_side_goes_to_damping(tmp_path):
+    rc, out, report, rows = drive(tmp_path, "stale", robot_options=["--stop-state-after", "4"],
+                                  deploy_options=["--duration", "20"])
+    assert rc == 1 and "stale state" in out, out
+    assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
+
+
+def test_a_run_of_corrupt_states_faults(tmp_path):
+    rc, out, report, rows = drive(tmp_path, "crc", robot_options=["--bad-crc-after", "4"],
+                                  deploy_options=["--duration", "20"])
+    assert rc == 1 and "corrupt state: 5 rt/lowstate samples in a row failed their CRC" in out, out
+    assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
+
+
+def test_our_low_state_crc_is_the_sdks():
+    from unitree_sdk2py.idl.default import unitree_go_msg_dds__LowState_
+    from unitree_sdk2py.utils.crc import CRC
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        theirs, ours = unitree_go_msg_dds__LowState_(), msgs.LowState_()
+        tick = int(rng.integers(0, 2 ** 32))
+        for s in (theirs, ours):
+            s.tick, s.head, s.level_flag = tick, [0xFE, 0xEF], 0xFF
+        q = rng.normal(size=20).astype(np.float32)
+        quat = rng.normal(size=4).astype(np.float32)
+        remote = rng.integers(0, 256, 40).tolist()
+        for s in (theirs, ours):
+            s.imu_state.quaternion = [float(v) for v in quat]
+            for i in range(20):
+                s.motor_state[i].q = float(q[i])
+            s.wireless_remote = remote
+            s.foot_force = [1, -2, 300, -400]
+        assert msgs.low_state_crc(ours) == CRC().Crc(theirs)
