@@ -209,6 +209,106 @@ CASES: list[tuple[str, list[str], str]] = [
     ("bench", ["train", "--num-envs", "8", "--iterations", "0"], "refuse"),
 ]
 
+# The third round (docs/reliability.md): no option destroys data, deploy judges a policy by its behaviour,
+# nothing waits forever, messages name the thing. "refuse-before-dds": a deploy that must be refused before
+# DDS opens (a "no rt/lowstate" answer means the policy was accepted and only the missing robot stopped it).
+# A refused case that changed a fixture it names (`WATCHED`) is DATA LOST.
+DEPLOY_NO_ROBOT = ["--interface", "lo", "--domain-id", "202", "--no-keyboard", "--duration", "1"]
+ROUND3: list[tuple[str, list[str], str]] = [
+    # -- train: decide, then touch; a policy directory is never a run; run records stay true -------
+    ("train", ["--method", "conc", "--run-dir", "pol-conc", "--resume", "--seed", "5", *SMALL], "refuse"),
+    ("train", ["--method", "conc", "--run-dir", "pol-conc", "--resume", *SMALL], "refuse"),
+    ("train", ["--run-dir", "pol-conc", "--resume"], "refuse"),
+    ("train", ["--method", "conc", "--run-dir", "pol-conc", "--force", "--iterations", "1", *SMALL], "refuse"),
+    ("train", ["--method", "conc", "--run-dir", "pol-conc", "--iterations", "1", *SMALL], "refuse"),
+    ("train", ["--method", "ppo", "--run-dir", "run-unstarted2", "--resume", "--seed", "5", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--run-dir", "run-unstarted2", "--resume", *SMALL], "refuse"),
+    ("train", ["--run-dir", "run-huge", "--resume"], "refuse"),
+    ("train", ["--method", "ppo", "--run-dir", "run-kept2", "--force", "--iterations", "1", "--probe.duration-s", "1e9",
+               *SMALL], "refuse"),
+    ("train", ["--method", "ppo", "--run-dir", "run-kept2", "--force", "--iterations", "1", "--env.sim.kp", "1e9",
+               *SMALL], "refuse"),
+    ("train", ["--method", "ppo", "--run-dir", "foreign", "--force", "--iterations", "1", *SMALL], "refuse"),
+    ("train", ["--run-dir", "run-edited", "--resume", "--iterations", "2"], "refuse"),
+    ("train", ["--run-dir", "run-cut", "--resume", "--iterations", "2", "--torch-threads", "1", "--physics-threads",
+               "1", "--no-progress"], "accept"),
+    ("train", ["--run-dir", "run-self", "--init-from", "run-self/last.pt", "--force", "--iterations", "2",
+               "--torch-threads", "1", "--physics-threads", "1", "--no-progress"], "accept"),
+    # -- train: nonsense physics, endless episodes ---------------------------------------------------
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.sim.kp", "1e9", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.sim.kp", "1e-300", *SMALL],
+     "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.sim.kd", "50", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.init-height", "-1", *SMALL],
+     "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.max-tilt", "1e9", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.episode-length-s", "1e9", *SMALL],
+     "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--probe.duration-s", "1e9", *SMALL],
+     "refuse"),
+    # -- messages name the thing ---------------------------------------------------------------------
+    ("train", ["--config", "bad-utf8.json", "--run-dir", "t3", *SMALL], "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--seed", "9" * 30, *SMALL], "refuse"),
+    ("train", ["--method", "ppo", "--iterations", "1", "--run-dir", "loop", *SMALL], "refuse"),
+    ("eval", ["loop", "--out", "ev3"], "refuse"),
+    ("sim2sim", ["exp-bad-utf8", *S2S], "refuse"),
+    ("deploy", ["exp-bad-utf8", *DEPLOY_NO_ROBOT], "refuse"),
+    ("sim2sim", ["loop", *S2S], "refuse"),
+    ("bench", ["env", "--num-envs", "9" * 25, "--steps", "10"], "refuse"),
+    # -- one output guard ------------------------------------------------------------------------------
+    ("sim2sim", ["exported", *S2S, "--csv", "exported/policy.json"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--csv", "exported/policy.onnx"], "refuse"),
+    ("sim2sim", ["exported", "--compare", *S2S, "--report", "exported/policy.onnx"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--plot", "exported/policy.onnx"], "refuse"),
+    ("sim2sim", ["exported/policy.onnx", *S2S, "--csv", "exported/policy.json"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--csv", "link-to-json"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--csv", "same.png", "--plot", "same.png"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--db-target", "60", "--floor-calibration", "floor.json", "--csv", "floor.json"],
+     "refuse"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT, "--log", "exported/policy.onnx"], "refuse"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT, "--log", "exported/policy.json"], "refuse"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT, "--plot", "exported/policy.onnx"], "refuse"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT, "--log", "link-to-json"], "refuse"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT, "--mic", "tone.wav", "--gain-db", "0", "--log", "tone.wav"], "refuse"),
+    ("calibrate-surface", ["exported", "--out", "exported/policy.json"], "refuse"),
+    ("calibrate-surface", ["exported", "--out", "link-to-json"], "refuse"),
+    ("audio", ["log.npz", "--simulate", "log.npz"], "refuse"),
+    ("audio", ["log.npz", "--plot", "log.npz"], "refuse"),
+    ("audio", ["tone.wav", "--plot", "tone.wav"], "refuse"),
+    ("audio", ["tone.wav", "--background", "tone2.wav", "--plot", "tone2.wav"], "refuse"),
+    ("curves", ["run-ppo", "--out", "link-to-metrics.png"], "refuse"),
+    ("report", ["garbage-eval", "--out", "garbage-eval"], "refuse"),
+    ("export", ["run-cncp", "--out", "pol-conc"], "refuse"),
+    ("export", ["run-ppo", "--out", "exported"], "refuse"),
+    ("export", ["run-cncp", "--checkpoint", "last", "--out", "exported"], "refuse"),
+    ("export", ["run-cncp", "--out", "exported"], "accept"),
+    ("export", ["run-ppo", "--out", "exported-copy", "--force"], "accept"),
+    # -- deploy judges behaviour (refused before DDS opens) ---------------------------------------------
+    ("deploy", ["pol-scale8", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-swapped", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-huge", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-height", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-gait1000", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-gait-off", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-kp-tiny", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-kd0", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-torque1", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-narrow", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["pol-vx5", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT], "refuse-before-dds"),  # one iteration of training: it falls
+    ("deploy", ["pol-cncp", *DEPLOY_NO_ROBOT], "refuse"),  # the shipped policy passes; no robot answers
+    # -- nothing waits forever -----------------------------------------------------------------------
+    ("sim2sim", ["exported", "--duration", "1e9", "--settle", "0"], "refuse"),
+    ("sim2sim", ["exported", *S2S, "--physics-dt", "1e-7"], "refuse"),
+    ("deploy", ["pol-cncp", *DEPLOY_NO_ROBOT, "--mic", "tone.wav", "--gain-db", "0", "--background", "1e9"], "refuse"),
+    ("eval", ["run-cncp", "--out", "ev3", "--duration", "1e9"], "refuse"),
+    ("calibrate-surface", ["exported", "--out", "f.json", "--measure", "1e9"], "refuse"),
+    ("demo", ["--policy", "run-cncp", "--no-video", "--out", "dm3", "--duration", "1e9"], "refuse"),
+]
+# Fixtures a refused case must leave as they were.
+WATCHED = ("pol-conc", "run-unstarted2", "run-huge", "run-kept2", "foreign", "run-edited", "exported", "log.npz",
+           "tone.wav", "tone2.wav", "garbage-eval", "run-ppo", "floor.json")
+
 
 def _wav(path: Path, samples: np.ndarray, rate: int = 44100) -> None:
     with wave.open(str(path), "wb") as w:
@@ -265,10 +365,108 @@ def fixtures(work: Path) -> None:
     (work / "exp-bad-json" / "policy.json").write_text('{"format": "quietpaw-policy/1", ')
     shutil.copytree(work / "exported", work / "exp-garbage-onnx")
     (work / "exp-garbage-onnx" / "policy.onnx").write_bytes(b"\x08\x01garbage")
+    round3_fixtures(work)
+
+
+def _policy_copy(work: Path, name: str, change=None, onnx: bytes | None = None) -> None:
+    """policies/cncp-flat (its export only) with `change` made to policy.json and to the ONNX file's metadata."""
+    from quietpaw.deploy.export import with_metadata
+
+    shipped = Path(__file__).resolve().parents[1] / "policies" / "cncp-flat"
+    out = work / name
+    shutil.copytree(shipped, out, ignore=shutil.ignore_patterns("policy.pt", "metrics.csv", "README.md"))
+    meta = json.loads((out / "policy.json").read_text())
+    if change is not None:
+        change(meta)
+    (out / "policy.json").write_text(json.dumps(meta))
+    (out / "policy.onnx").write_bytes(with_metadata(onnx or (shipped / "policy.onnx").read_bytes(), meta))
+
+
+def _swap_joint_terms(meta: dict) -> None:
+    names = [t["name"] for t in meta["observation"]]
+    i, j = names.index("joint_pos"), names.index("joint_vel")
+    meta["observation"][i], meta["observation"][j] = meta["observation"][j], meta["observation"][i]
+
+
+def _huge_onnx(obs_dim: int) -> bytes:
+    """An ONNX graph that answers every observation with actions of 1e30 (no clipping inside)."""
+    import io
+
+    import torch
+
+    class Huge(torch.nn.Module):
+        def forward(self, obs):
+            return obs[:, :12] * 0.0 + 1e30
+
+    buffer = io.BytesIO()
+    torch.onnx.export(Huge(), (torch.zeros(1, obs_dim),), buffer, input_names=["obs"], output_names=["actions"],
+                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
+    return buffer.getvalue()
+
+
+def _narrow(meta: dict) -> None:
+    meta["joint_limits"][4] = [0.75, 0.8]
+    meta["default_joint_pos"][4] = 0.78
+
+
+def round3_fixtures(work: Path) -> None:
+    """The third round's: a shipped policy directory, runs unstarted, edited, cut, a foreign folder, policy
+    copies with one unsafe value each, symlinks onto inputs, a contact log."""
+    shutil.copytree(Path(__file__).resolve().parents[1] / "policies" / "conc-flat", work / "pol-conc")
+    for name in ("run-unstarted2", "run-huge"):
+        (work / name).mkdir()
+        shutil.copy(work / "run-ppo" / "metrics.csv", work / name)
+    config = json.loads((work / "run-ppo" / "config.json").read_text())
+    (work / "run-unstarted2" / "config.json").write_text(json.dumps(config))
+    (work / "run-huge" / "config.json").write_text(json.dumps({**config, "num_envs": 1_000_000_000}))
+    for name in ("run-kept2", "run-edited", "run-cut", "run-self"):
+        shutil.copytree(work / "run-ppo", work / name)
+    edited = json.loads((work / "run-edited" / "config.json").read_text())
+    edited["ppo"]["clip"] = 0.1
+    (work / "run-edited" / "config.json").write_text(json.dumps(edited))
+    lines = (work / "run-cut" / "metrics.csv").read_text().splitlines(keepends=True)
+    (work / "run-cut" / "metrics.csv").write_text(lines[0] + lines[1][: len(lines[1]) // 2])
+    (work / "foreign").mkdir()
+    (work / "foreign" / "metrics.csv").write_text("someone else's numbers\n")
+    (work / "foreign" / "config.json").write_text('{"not": "a training config"}')
+    (work / "bad-utf8.json").write_bytes(b'{"method": "\xff\xfe"}')
+    shutil.copytree(work / "exported", work / "exp-bad-utf8")
+    (work / "exp-bad-utf8" / "policy.json").write_bytes(b"\xff\xfe{}")
+    os.symlink("loop", work / "loop")
+    os.symlink("exported/policy.json", work / "link-to-json")
+    os.symlink("run-ppo/metrics.csv", work / "link-to-metrics.png")
+    shutil.copy(work / "tone.wav", work / "tone2.wav")
+    (work / "floor.json").write_text(json.dumps({"surface": "hard", "a": 60.0, "b": 10.0, "c": 5.0, "d": 0.0}))
+    fields = {"normal_speed": (4,), "touchdown_tangential": (4,), "slide_speed": (4,), "foot_pos": (4, 3),
+              "base_pos": (3,)}
+    np.savez(work / "log.npz", dt=np.float64(0.002), **{k: np.zeros((500, *s)) for k, s in fields.items()})
+    obs_dim = sum(t["size"] for t in json.loads((Path(__file__).resolve().parents[1] / "policies" / "cncp-flat"
+                                                 / "policy.json").read_text())["observation"])
+    _policy_copy(work, "pol-cncp")
+    _policy_copy(work, "pol-scale8", lambda m: m.update(action_scale=[8 * a for a in m["action_scale"]]))
+    _policy_copy(work, "pol-swapped", _swap_joint_terms)
+    _policy_copy(work, "pol-huge", onnx=_huge_onnx(obs_dim))
+    _policy_copy(work, "pol-height", lambda m: m["command_defaults"].__setitem__(9, 1.0))
+    _policy_copy(work, "pol-gait1000", lambda m: (m["gait"].update(frequency_hz=1000.0),
+                                                 m["command_defaults"].__setitem__(3, 1000.0)))
+    _policy_copy(work, "pol-gait-off", lambda m: m["gait"].update(frequency_hz=3.5))
+    _policy_copy(work, "pol-kp-tiny", lambda m: m.update(kp=[1e-300] * 12))
+    _policy_copy(work, "pol-kd0", lambda m: m.update(kd=[0.0] * 12))
+    _policy_copy(work, "pol-torque1", lambda m: m.update(torque_limits=[1.0] * 12))
+    _policy_copy(work, "pol-narrow", _narrow)
+    _policy_copy(work, "pol-vx5", lambda m: m["command_defaults"].__setitem__(0, 5.0))
+
+
+def _snapshot(work: Path, args: list[str]) -> dict[str, bytes]:
+    """The bytes of every file of the `WATCHED` fixtures that `args` name."""
+    named = {a.split("/")[0] for a in args} & set(WATCHED)
+    files = [p for name in named for p in ([work / name] if (work / name).is_file() else (work / name).rglob("*"))]
+    return {str(p): p.read_bytes() for p in files if p.is_file() and p.name != ".lock"}
 
 
 def run_case(work: Path, command: str, args: list[str], readonly: str, env: dict) -> dict:
     args = [a.replace("{RO}", readonly) for a in args]
+    watched = _snapshot(work, args)
     t0 = time.monotonic()
     try:
         done = subprocess.run([QUIETPAW, command, *args], cwd=work, env=env, capture_output=True, text=True,
@@ -282,7 +480,8 @@ def run_case(work: Path, command: str, args: list[str], readonly: str, env: dict
     message = lines[-1] if lines else (out.strip().splitlines() or [""])[-1]
     return {"command": " ".join(["quietpaw", command, *(f"'{a}'" if " " in a else a for a in args)]),
             "rc": rc, "message": message, "stderr_lines": len(lines),
-            "traceback": "Traceback (most recent call last)" in out + err, "wall_s": round(time.monotonic() - t0, 1)}
+            "traceback": "Traceback (most recent call last)" in out + err, "wall_s": round(time.monotonic() - t0, 1),
+            "data_lost": rc != 0 and _snapshot(work, args) != watched}
 
 
 def verdict(row: dict, expect: str) -> str:
@@ -292,6 +491,8 @@ def verdict(row: dict, expect: str) -> str:
         return "TRACEBACK"
     if expect == "accept":
         return "ok (accepted)" if row["rc"] == 0 else "REFUSED"
+    if expect == "refuse-before-dds" and "no rt/lowstate within" in row["message"]:
+        return "REACHED DDS"  # the policy was accepted; only the missing robot stopped it
     if row["rc"] == 0:
         return "ACCEPTED"
     return "ok" if row["stderr_lines"] == 1 else f"UNCLEAR ({row['stderr_lines']} lines)"
@@ -302,6 +503,7 @@ def main() -> int:
     p.add_argument("--readonly", help="an empty folder on a read-only file system (default: a 0555 folder)")
     p.add_argument("--only", help="run only the cases whose command contains this")
     p.add_argument("--json", metavar="PATH", help="also write the rows as JSON")
+    p.add_argument("--round3", action="store_true", help="only the third round's cases (ROUND3)")
     args = p.parse_args()
     work = Path(tempfile.mkdtemp(prefix="quietpaw-bad-input-"))
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -312,11 +514,12 @@ def main() -> int:
     try:
         fixtures(work)
         rows = []
-        cases = [(c, a, e) for c, a, e in CASES if not args.only or args.only in " ".join([c, *a])]
+        cases = [(c, a, e) for c, a, e in (ROUND3 if args.round3 else CASES + ROUND3)
+                 if not args.only or args.only in " ".join([c, *a])]
         offline = ("sim2sim", ["exported", *S2S])  # the robot model unavailable offline
         for command, case_args, expect in cases:
             rows.append((run_case(work, command, case_args, readonly, env), expect))
-        if not args.only:
+        if not args.only and not args.round3:
             cache = work / "empty-cache"
             cache.mkdir()
             offline_env = {k: v for k, v in env.items() if k != "MENAGERIE_ROOT"}  # as on a machine offline

@@ -195,3 +195,19 @@ def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, 
     r = json.loads(report.read_text())
     seen = {k: r[k] for k in ("command_writers", "requests", "commands")}
     assert seen == {"command_writers": 0, "requests": 0, "commands": 0}, robot_out
+
+
+def test_the_preflight_refuses_targets_faster_than_the_bound_alone():
+    from quietpaw.deploy.preflight import PreflightResult
+
+    policy = load_exported(SHIPPED)
+    check_preflight(PreflightResult(3.0, False, 4.0, 59.0), policy, 60.0)
+    with pytest.raises(ContractError, match=r"joint targets moved at 61.0 rad/s, above the bound 60 rad/s"):
+        check_preflight(PreflightResult(3.0, False, 4.0, 61.0), policy, 60.0)
+
+
+def test_a_policy_json_that_is_not_utf8_is_named(tmp_path):
+    out = _copy(tmp_path, "bad-utf8")
+    (out / "policy.json").write_bytes(b"\xff\xfe{}")
+    with pytest.raises(ContractError, match=f"{out / 'policy.json'} is not UTF-8 text"):
+        load_exported(out)

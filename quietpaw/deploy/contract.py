@@ -371,6 +371,9 @@ def load_contract(target: str | os.PathLike) -> PolicyContract:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ContractError(f"{path} is not valid JSON: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ContractError(f"{path} is not UTF-8 text (byte {exc.start}); expected the policy.json of an "
+                            f"export") from None
     contract = validate_metadata(data, str(path))
     if embedded is not None:
         for key in sorted(set(data) | set(embedded)):
