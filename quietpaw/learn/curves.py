@@ -30,22 +30,25 @@ def read_metrics(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
     path = Path(run_dir) / "metrics.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no metrics.csv (is {run_dir} a training run directory?)")
+    columns = _read_columns(path)
+    if columns is None:
+        raise ValueError(f"{path}: no iterations recorded yet")
+    return columns
+
+
+def _read_columns(path: Path) -> dict[str, np.ndarray] | None:
+    """The columns of a CSV file as float arrays (empty cells as NaN); None if it has no rows."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:
-        raise ValueError(f"{path}: no iterations recorded yet")
+        return None
     return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
 
 
 def read_probe(run_dir: str | os.PathLike) -> dict[str, np.ndarray] | None:
     """Columns of RUN/probe.csv as float arrays, or None for a run without one (or without checkpoints)."""
     path = Path(run_dir) / "probe.csv"
-    if not path.is_file():
-        return None
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]} \
-        if rows else None
+    return _read_columns(path) if path.is_file() else None
 
 
 def _plot_probe(ax, key: str, name: str, color: str, p: dict[str, np.ndarray]) -> None:
@@ -91,7 +94,8 @@ def curves_figure(run_dirs: list[str | os.PathLike], smooth: int = 10) -> Figure
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("environment steps (millions)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:  # runs without probe.csv draw nothing here
+            ax.legend(fontsize=7)
     for ax, (key, title) in zip(axes, PANELS):
         for i, (name, m) in enumerate(runs.items()):
             x = m["env_steps"] / 1e6
