@@ -13,7 +13,7 @@ endif
 # Two physics threads and two torch threads on a 2-core machine unless told otherwise.
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test demo bench gl-deps clean
+.PHONY: install test test-fast lint demo bench gl-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -25,8 +25,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# Every test; test-fast leaves out the tier marked slow (training, long rollouts, a browser, DDS).
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+# Lint and type-check (settings in pyproject.toml).
+lint: $(STAMP)
+	$(VENV)/bin/ruff check quietpaw tests benchmarks
+	$(VENV)/bin/mypy
 
 # Offscreen rendering for the demo video: MuJoCo's EGL backend needs the system EGL library
 # and Mesa drivers (Debian/Ubuntu: `sudo make gl-deps`). Without them `make demo` still

@@ -533,8 +533,8 @@ def main() -> int:
         shutil.rmtree(work, ignore_errors=True)
     print("| # | command | exit | message | verdict |\n|---|---|---|---|---|")
     for i, (row, expect) in enumerate(rows, 1):
-        command, message = (text.replace(str(work) + "/", "").replace(readonly, RO).replace(socket.gethostname(), "HOST")
-                            for text in (row["command"], row["message"]))
+        command, message = (text.replace(str(work) + "/", "").replace(readonly, RO)
+                            .replace(socket.gethostname(), "HOST") for text in (row["command"], row["message"]))
         print(f"| {i} | `{command}` | {row['rc']} | {message.replace('|', chr(92) + '|')} | {verdict(row, expect)} |")
     tally: dict[str, int] = {}
     for row, expect in rows:
@@ -569,7 +569,8 @@ def forced_restart_kept(work: Path, env: dict) -> dict:
     shutil.copytree(work / "run-ppo", work / "run-kept")
     before = (work / "run-kept" / "last.pt").read_bytes()
     row = run_case(work, "train", ["--method", "ppo", "--run-dir", "run-kept", "--force", "--iterations", "1",
-                                   "--num-envs", "1000000000", "--torch-threads", "1", "--physics-threads", "1"], "", env)
+                                   "--num-envs", "1000000000", "--torch-threads", "1", "--physics-threads", "1"],
+                   "", env)
     last = work / "run-kept" / "last.pt"
     row["data_lost"] = not (last.exists() and last.read_bytes() == before)
     row["message"] += " [afterwards run-kept/last.pt is " + ("GONE or changed]" if row["data_lost"] else "intact]")

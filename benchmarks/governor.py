@@ -59,7 +59,7 @@ def run(policy, surface: str, floor: LevelModel, target: float, out: Path, name:
     plot_governed(log, out / f"{surface}-{name}.png", f"{policy.directory.name} on {surface}: {name}, target "
                   f"{target:.1f} dB(A){', slowdown allowed' if slowdown else ''}")
     segments = []
-    for i, (t0, v) in enumerate(parse_schedule(schedule)):
+    for t0, v in parse_schedule(schedule):
         start = max(t0, SETTLE_S + window)
         end = t0 + SEGMENT_S
         seconds, worst = settling(log, target, start, end)
@@ -83,7 +83,8 @@ def floor_rows(policy, surface: str, out: Path, window: float) -> tuple[LevelMod
         (floor.level(0, 0.5) + floor.level(1, 0.5)) / 2, True)
     unreachable = floor.level(0, 1.5) - 5.0
     runs = [run(policy, surface, floor, (floor.level(0, 1.0) + floor.level(1, 1.0)) / 2, out, "hold", "0:1.0", window),
-            run(policy, surface, floor, steps_target, out, "steps", "0:0.5,10:1.5,20:0.5,30:1.5", window, steps_slowdown),
+            run(policy, surface, floor, steps_target, out, "steps", "0:0.5,10:1.5,20:0.5,30:1.5", window,
+                steps_slowdown),
             run(policy, surface, floor, unreachable, out, "unreachable", "0:1.5", window),
             run(policy, surface, floor, unreachable, out, "unreachable-slowdown", "0:1.5", window, True)]
     return floor, runs

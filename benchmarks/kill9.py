@@ -113,8 +113,8 @@ def main() -> int:
                       file=sys.stderr)
                 return 1
             done = completed(run)
-            records.append({"kill": k + 1, "during_write": in_write, "completed": done[-1] if done else 0, "checkpoint": checkpoint_iteration(run),
-                            "unreadable": unreadable(run)})
+            records.append({"kill": k + 1, "during_write": in_write, "completed": done[-1] if done else 0,
+                            "checkpoint": checkpoint_iteration(run), "unreadable": unreadable(run)})
         final = completed(run)
         leftovers = sorted(e.name for e in os.scandir(run) if e.name.endswith(".tmp"))
     finally:

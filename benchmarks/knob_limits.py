@@ -19,7 +19,8 @@ Two measurements on scene_mjx, deterministic actions, no randomization:
    as training collects them, against its mean actions: touchdowns per second and foot, mean
    normal touchdown speed, and the impact term's level. What training optimizes is the former.
 
-    python benchmarks/knob_limits.py policies/cncp-flat/policy.pt --speeds 0.5 1.0 1.5 --gait --touchdown --reward --exploration
+    python benchmarks/knob_limits.py policies/cncp-flat/policy.pt --speeds 0.5 1.0 1.5 \\
+        --gait --touchdown --reward --exploration
 """
 
 from __future__ import annotations
@@ -213,7 +214,8 @@ def main() -> None:
                 f"{c['db_a']:.1f} / {c['cost_db']:.1f} / {c['tracking_error']:.3f}" for c in cells) + " |")
     if args.reward:
         terms = reward_terms(policy)
-        print("\nReward per second at 1 m/s, the gait terms at their end-of-training scales (terms that are 0 left out)")
+        print("\nReward per second at 1 m/s, the gait terms at their end-of-training scales "
+              "(terms that are 0 left out)")
         print("| term | epsilon 0 | epsilon 1 |")
         print("|---|---|---|")
         for name in terms[EPSILONS[0]]:
@@ -221,7 +223,8 @@ def main() -> None:
                 print(f"| {name} | " + " | ".join(f"{t[name]:.4f}" for t in terms.values()) + " |")
     if args.exploration:
         print("\nTouchdowns at 1 m/s with the policy's mean actions and with actions sampled as in training")
-        print("| actions | epsilon | touchdowns per s and foot | normal touchdown speed (m/s) | impact level (dB re E_ref) |")
+        print("| actions | epsilon | touchdowns per s and foot | normal touchdown speed (m/s) "
+              "| impact level (dB re E_ref) |")
         print("|---|---|---|---|---|")
         for (kind, e), r in exploration(policy).items():
             print(f"| {kind} | {e:g} | {r['touchdown_rate']:.2f} | {r['touchdown_speed']:.3f} | {r['impact_db']:.1f} |")

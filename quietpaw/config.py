@@ -30,7 +30,7 @@ class ConfigError(ValueError):
 
 def to_dict(cfg: Any) -> dict:
     """The dataclass `cfg` as nested plain dicts/lists (tuples become lists)."""
-    if not dataclasses.is_dataclass(cfg):
+    if not dataclasses.is_dataclass(cfg) or isinstance(cfg, type):
         raise TypeError(f"expected a dataclass instance, got {type(cfg).__name__}")
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
@@ -50,10 +50,11 @@ def from_dict(cls: type[T], data: dict, path: str = "") -> T:
     """Build dataclass `cls` from `data`, recursively; unknown keys raise ConfigError."""
     if not isinstance(data, dict):
         raise ConfigError(f"{path or cls.__name__}: expected a mapping, got {data!r}")
-    if hasattr(cls, "upgrade"):
-        data = cls.upgrade(data)
+    upgrade = getattr(cls, "upgrade", None)
+    if upgrade is not None:
+        data = upgrade(data)
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # T: a dataclass
     unknown = sorted(set(data) - names)
     if unknown:
         raise ConfigError(
@@ -68,7 +69,7 @@ def from_dict(cls: type[T], data: dict, path: str = "") -> T:
 def _coerce(tp: Any, value: Any, path: str) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
-    if dataclasses.is_dataclass(tp):
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return from_dict(tp, value, path)
     if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
         if value is None and type(None) in args:

@@ -71,7 +71,7 @@ def test_run_demo_writes_valid_outputs(cncp, tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     cells = {(c["epsilon"], c["vx"]): c for c in summary["cells"]}
     assert sorted(cells) == [(0.0, 0.5), (0.0, 1.5), (1.0, 0.5), (1.0, 1.5)] and len(summary["cells"]) == 4
-    for (eps, vx), c in cells.items():
+    for (_eps, vx), c in cells.items():
         assert 0.0 < c["cost"] < 1.0 and c["episodes"] == 1 and c["falls"] in (0, 1)
         # A policy trained for one iteration stands still: its tracking error is about the command,
         # which also checks that each cell's numbers landed in that cell.

@@ -20,7 +20,6 @@ from torch import nn
 from quietpaw.deploy.contract import ContractError, PolicyOutputError, go2_joint_limits, load_exported
 from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
-from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
@@ -264,7 +263,8 @@ BAD_INPUT = [  # (case, exported-directory edit or None, BridgeConfig options, e
      r"action_scale\[0\] = nan"),
     ("kp 1e6", _edit_json(lambda m: m.update(kp=[1e6] * 12)), {}, ContractError,
      r"kp of FL_hip_joint = 1e\+06 N m/rad: expected a gain in \[5, 100\]"),
-    ("kd 50", _edit_json(lambda m: m.update(kd=[50.0] * 12)), {}, ContractError, r"kd of FL_hip_joint = 50 .*\[0.1, 5\]"),
+    ("kd 50", _edit_json(lambda m: m.update(kd=[50.0] * 12)), {}, ContractError,
+     r"kd of FL_hip_joint = 50 .*\[0.1, 5\]"),
     ("control_dt 1e-9", _edit_json(lambda m: m.update(control_dt=1e-9)), {}, ContractError,
      r"control_dt = 1e-09 s: expected a period in \[0.005, 0.05\] s"),
     ("torque limit", _edit_json(lambda m: m["torque_limits"].__setitem__(2, 100.0)), {}, ContractError,

@@ -76,7 +76,8 @@ def test_monotone_cost_rises_with_force_and_impact_speed_and_is_bounded():
     by_force = cost_mod.substep_cost(cfg, np.repeat(f[:, None], 4, 1), on, np.zeros((f.size, 4)))
     assert np.all(np.diff(by_force) >= 0) and by_force[-1] > by_force[0]
     v = np.linspace(0, 5, 101)
-    by_speed = cost_mod.substep_cost(cfg, np.zeros((v.size, 4)), np.ones((v.size, 4), bool), np.repeat(v[:, None], 4, 1))
+    by_speed = cost_mod.substep_cost(cfg, np.zeros((v.size, 4)), np.ones((v.size, 4), bool),
+                                     np.repeat(v[:, None], 4, 1))
     assert np.all(np.diff(by_speed) >= 0)
     assert np.all(np.diff(by_speed[v <= 3.0]) > 0)  # strictly rising over realistic speeds
     rng = np.random.default_rng(0)

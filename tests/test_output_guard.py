@@ -14,7 +14,6 @@ from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.outputs import Output, check_outputs
 
-from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 SHIPPED = Path(__file__).resolve().parent.parent / "policies" / "conc-flat"
 
@@ -33,7 +32,7 @@ def refused(capsys, argv, *fragments) -> str:
 
 
 @pytest.fixture
-def export(standing_policy, tmp_path):  # noqa: F811
+def export(standing_policy, tmp_path):
     copy = tmp_path / "export"
     shutil.copytree(standing_policy, copy)
     return copy

@@ -8,7 +8,6 @@ import pytest
 
 from quietpaw.cli import main
 
-from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "--torch-threads", "1",
          "--physics-threads", "1", "--no-progress"]

@@ -12,7 +12,6 @@ from quietpaw.cli import main
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
-from test_sim2sim import standing_policy  # noqa: F401  (module fixture: an exported zero-action policy)
 
 
 @pytest.fixture(scope="module")

@@ -18,12 +18,12 @@ def inputs(**changes) -> RewardInputs:
     joints inside their limits, a 2 Hz gait command with zero velocity."""
     cmd = np.zeros((1, len(C.COMMAND_NAMES)))
     cmd[0, C.FREQ], cmd[0, C.DURATION] = 2.0, 0.5
-    w, l = CFG.stance_width / 2, CFG.stance_length / 2
+    w, h = CFG.stance_width / 2, CFG.stance_length / 2
     base = dict(
         commands=cmd, lin_vel_b=np.zeros((1, 3)), ang_vel_b=np.zeros((1, 3)), gravity_b=np.array([[0.0, 0.0, -1.0]]),
         base_height=np.array([CFG.nominal_height]), foot_force=np.zeros((1, 4)), foot_contact=np.ones((1, 4), bool),
         foot_vel_w=np.zeros((1, 4, 3)), foot_height=np.zeros((1, 4)),
-        foot_pos_yaw=np.array([[[l, w], [l, -w], [-l, w], [-l, -w]]]), phases=np.zeros((1, 4)),
+        foot_pos_yaw=np.array([[[h, w], [h, -w], [-h, w], [-h, -w]]]), phases=np.zeros((1, 4)),
         desired_contact=np.ones((1, 4)), joint_pos=np.zeros((1, 12)), joint_vel=np.zeros((1, 12)),
         joint_acc=np.zeros((1, 12)), torques=np.zeros((1, 12)), actions=np.zeros((1, 12)),
         last_actions=np.zeros((1, 12)), last_last_actions=np.zeros((1, 12)), collision=np.zeros(1, np.int64),

@@ -7,38 +7,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.deploy.contract import ContractError, load_exported
-from quietpaw.deploy.export import export_policy
 from quietpaw.deploy.sim2sim import CSV_COLUMNS, Sim2Sim, Sim2SimConfig, parse_schedule, run_sim2sim, transfer_table
-from quietpaw.learn.config import NetworkConfig, make_train_config
-from quietpaw.learn.policy import load_policy
-from quietpaw.learn.runner import Runner
 from quietpaw.sim import go2
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 GO2_WEIGHT = 15.21 * 9.81  # N
 REPO = Path(__file__).resolve().parents[1]
 TRAINED = Path(os.environ.get("QUIETPAW_TRAINED_POLICY", REPO / "policies" / "cncp-flat"))
 WIDE_KNOB = REPO / "policies" / "conc-flat"  # a shipped policy whose knobs at 0.5 and 1.5 m/s overlap
-
-
-@pytest.fixture(scope="module")
-def standing_policy(tmp_path_factory):
-    """A real one-iteration CNCP checkpoint whose actor's output layer is zeroed, exported: it
-    commands the default pose whatever it sees, so the physics alone decides what happens."""
-    root = tmp_path_factory.mktemp("s2s")
-    cfg = make_train_config("cncp", iterations=1, num_envs=8, network=NET, torch_threads=1, physics_threads=1)
-    Runner.create(cfg, root / "run").learn(progress=False)
-    policy = load_policy(root / "run" / "last.pt")
-    with torch.no_grad():
-        policy.actor.mean_net[-1].weight.zero_()
-        policy.actor.mean_net[-1].bias.zero_()
-    export_policy(policy, root / "export")
-    return root / "export"
 
 
 def test_parse_schedule_accepts_increasing_events_and_names_bad_ones():

@@ -118,7 +118,7 @@ def check_weighting(weighting: str) -> Weighting:
     return weighting  # type: ignore[return-value]
 
 
-def _analog_magnitude(freq_hz: np.ndarray) -> np.ndarray:
+def _analog_magnitude(freq_hz: float | np.ndarray) -> np.ndarray:
     f2 = np.asarray(freq_hz, dtype=float) ** 2
     return _F4**2 * f2**2 / ((f2 + _F1**2) * np.sqrt((f2 + _F2**2) * (f2 + _F3**2)) * (f2 + _F4**2))
 

@@ -5,8 +5,9 @@ forward-speed command, with deterministic actions and the evaluation environment
 randomization, no observation noise). Every `frame_every` policy steps it keeps what a video
 frame needs: the simulation state (qpos, for rendering afterwards), the measured forward speed,
 and a live noise meter: the normalized cost c_hat of the steps in the last `window_s` (SPEC
-Sec. 2) and the simulated microphone's L_Aeq over the same window (`quietpaw.audio.synth`). The rollout continues after a fall (the environment resets itself); the time of
-the first fall is kept so the frames can say so.
+Sec. 2) and the simulated microphone's L_Aeq over the same window (`quietpaw.audio.synth`).
+The rollout continues after a fall (the environment resets itself); the time of the first fall
+is kept so the frames can say so.
 """
 
 from __future__ import annotations
@@ -104,12 +105,13 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
         env.fix_commands(vx)
         obs, _ = env.reset()
         eps = torch.tensor([float(e) for e in epsilons], dtype=torch.float32)
-        batch, scratch = env.engine.batch, None
+        batch, scratch = env.engine.batch, None  # type: ignore[attr-defined]  # the MuJoCo CPU engine's batch
         subs = env.engine.decimation
         cost = np.zeros((steps, n))
         speed = np.zeros((steps, n))
         log = empty_log_arrays(n, steps * subs)
-        qpos, fell_at = [], [None] * n
+        qpos: list[list[np.ndarray]] = []
+        fell_at: list[float | None] = [None] * n
         for k in range(steps):
             result = env.step(policy.act(obs, eps))
             obs = result.obs
@@ -120,7 +122,7 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
             base = np.broadcast_to(state.base_pos[:, None], (n, subs, 3))
             for key, value in step_log_arrays(env.last_events, sub.foot_pos, base).items():
                 log[key][:, span] = value
-            for i in np.flatnonzero(result.info["fell"].numpy()):
+            for i in np.flatnonzero(result.info["fell"].numpy()).tolist():
                 if fell_at[i] is None:
                     fell_at[i] = (k + 1) * env.dt
             if (k + 1) % cfg.frame_every == 0:
@@ -145,7 +147,8 @@ def record_clips(policy: LoadedPolicy, env_cfg: EnvConfig, epsilons: Sequence[fl
             epsilon=float(e), vx_command=float(vx), fps=1.0 / (dt * cfg.frame_every), window_s=cfg.window_s,
             time_s=frame_steps * dt, qpos=qpos_arr[:, i], speed=trailing_mean(speed[:, i], frame_steps, window),
             cost=env_cfg.cost.normalized(trailing_mean(cost[:, i], frame_steps, window)),
-            level_db=level_timeline(contact_log, cfg.surface, ends_s=frame_steps * dt, window_s=cfg.window_s),
+            level_db=np.asarray(level_timeline(contact_log, cfg.surface, ends_s=frame_steps * dt,
+                                               window_s=cfg.window_s)),
             fell_at_s=fell_at[i]))
     return Recording(clips, model)
 

@@ -129,7 +129,8 @@ def meter_color(fraction: float) -> tuple[int, int, int]:
     """Green (empty) through yellow to red (full) for a fill fraction in [0, 1]."""
     f = min(max(fraction, 0.0), 1.0)
     rgb = _GREEN + (_YELLOW - _GREEN) * (f / 0.5) if f < 0.5 else _YELLOW + (_RED - _YELLOW) * ((f - 0.5) / 0.5)
-    return tuple(int(c) for c in rgb)
+    r, g, b = (int(c) for c in rgb)
+    return r, g, b
 
 
 def draw_overlay(image: np.ndarray, clip: Clip, f: int, meter_db: tuple[float, float]) -> np.ndarray:

@@ -2,8 +2,9 @@
 
 A `DemoCell` holds the evaluation metrics of `quietpaw.evaluate.rollout_grid` for one cell;
 `demo_table` lays the cells out as a markdown table (normalized cost, its level in dB, the
-simulated microphone's dB(A), touchdown speed and cadence, tracking error, falls), and `quieter_at_low_epsilon` states, per speed, whether the smallest epsilon was
-quieter than the largest: what the knob is for.
+simulated microphone's dB(A), touchdown speed and cadence, tracking error, falls), and
+`quieter_at_low_epsilon` states, per speed, whether the smallest epsilon was quieter than the
+largest: what the knob is for.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ class DemoCell:
         """From one cell of `rollout_grid` (its METRICS dict)."""
         episodes = int(metrics["episodes"])
         return cls(epsilon, vx, episodes, metrics["cost"], metrics["cost_std"], metrics["cost_db"],
-                   metrics["db_a"], metrics["touchdown_speed"], metrics["cadence"], metrics["tracking_error"], metrics["tracking_error_std"],
+                   metrics["db_a"], metrics["touchdown_speed"], metrics["cadence"], metrics["tracking_error"],
+                   metrics["tracking_error_std"],
                    int(round(metrics["fall_rate"] * episodes)))
 
     def to_json(self) -> dict:

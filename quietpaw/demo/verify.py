@@ -28,7 +28,7 @@ def video_frames(path: Path) -> int:
     import imageio.v2 as imageio
 
     with imageio.get_reader(path) as reader:
-        return reader.count_frames()
+        return reader.count_frames()  # type: ignore[attr-defined]  # imageio types the base class
 
 
 def verify_demo_output(out_dir: str | os.PathLike, require_quieter: bool = True) -> list[str]:

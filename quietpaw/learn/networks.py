@@ -74,6 +74,10 @@ class ObservationNormalizer(nn.Module):
     With `enabled=False` it is the identity.
     """
 
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, dim: int, enabled: bool = True, eps_std: float = 1e-2) -> None:
         super().__init__()
         self.enabled = enabled

@@ -75,8 +75,8 @@ def metrics_progress(run_dir: Path) -> tuple[int | None, float | None]:
         return None, None
     with open(path, newline="") as f:
         last = None
-        for last in csv.DictReader(f):
-            pass
+        for row in csv.DictReader(f):
+            last = row
     if last is None or not (last.get("iteration") or "").isdigit():
         return None, None
     return int(last["iteration"]), float(last["wall_s"])

@@ -29,7 +29,7 @@ def bench_env(cfg: EnvConfig, num_envs: int, steps: int, num_threads: int | None
     actions = [torch.randn(num_envs, 12, generator=rng) * 0.5 for _ in range(per_block)]
     for a in actions[:5]:  # warm-up
         env.step(a)
-    batch = env.engine.batch
+    batch = env.engine.batch  # type: ignore[attr-defined]  # the MuJoCo CPU engine's batch
     ctrl = batch.bind("ctrl")
     # the bare physics tracks the same joint targets as the task, written straight to ctrl
     targets = [env.default_joint_pos + env.action_scale * np.clip(a.numpy(), -cfg.clip_actions, cfg.clip_actions)
@@ -41,7 +41,7 @@ def bench_env(cfg: EnvConfig, num_envs: int, steps: int, num_threads: int | None
             env.step(a)
         t1 = time.perf_counter()
         for q in targets:
-            ctrl[:, env.engine.index.actuator] = q
+            ctrl[:, env.engine.index.actuator] = q  # type: ignore[attr-defined]
             batch.step(nstep=cfg.sim.decimation)
         t2 = time.perf_counter()
         t_env += t1 - t0

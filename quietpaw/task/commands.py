@@ -67,7 +67,8 @@ class CommandConfig:
             raise ConfigError(f"commands.stance_duration must lie in (0, 1), got {self.stance_duration}")
         unknown = [g for g in self.gaits if g not in GAITS]
         if unknown or not self.gaits:
-            raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; expected some of {list(GAITS)}")
+            raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; "
+                              f"expected some of {list(GAITS)}")
         if self.resample_s <= 0:
             raise ConfigError(f"commands.resample_s must be > 0 s, got {self.resample_s}")
         lo, hi = self.curriculum_start_vx

@@ -55,7 +55,7 @@ def build(terms, values: dict[str, np.ndarray], noise: dict[str, float] | None =
           rng: np.random.Generator | None = None) -> np.ndarray:
     """Concatenate `values` in the order of `terms`, adding uniform noise where given."""
     parts = []
-    for name, size in terms:
+    for name, _size in terms:
         v = values[name]
         if v.ndim == 1:
             v = v[:, None]

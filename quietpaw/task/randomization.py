@@ -68,7 +68,7 @@ class RandomizationConfig:
 def sample_static(cfg: RandomizationConfig, k: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Engine parameters drawn once per environment (see Engine.randomize)."""
     u = rng.uniform
-    static = {
+    static: dict[str, np.ndarray] = {
         "friction": u(*cfg.friction, size=k),
         "restitution": u(*cfg.restitution, size=k),
         "payload": u(*cfg.payload_kg, size=k),

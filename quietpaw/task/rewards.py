@@ -159,13 +159,13 @@ def feet_swing_floor(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
 def raibert_heuristic(cfg: RewardConfig, x: RewardInputs) -> np.ndarray:
     """Squared distance of the feet from the Raibert-heuristic footholds (yaw frame)."""
     cmd = x.commands
-    w, l = cfg.stance_width / 2, cfg.stance_length / 2
-    nominal = np.array([[l, w], [l, -w], [-l, w], [-l, -w]])  # FL, FR, RL, RR
+    w, h = cfg.stance_width / 2, cfg.stance_length / 2  # half the stance's width and length
+    nominal = np.array([[h, w], [h, -w], [-h, w], [-h, -w]])  # FL, FR, RL, RR
     # -0.5 at touchdown/lift-off .. +0.5 mid-stance: the foot should lead by half a stride
     sweep = np.abs(1.0 - 2.0 * x.phases) - 0.5
     half_period = 0.5 / cmd[:, C.FREQ, None]
     dx = sweep * cmd[:, C.VX, None] * half_period
-    dy = sweep * (cmd[:, C.VY, None] + cmd[:, C.YAW, None] * l * np.array([1, 1, -1, -1])) * half_period
+    dy = sweep * (cmd[:, C.VY, None] + cmd[:, C.YAW, None] * h * np.array([1, 1, -1, -1])) * half_period
     desired = nominal[None] + np.stack([dx, dy], axis=-1)
     return _sq(desired - x.foot_pos_yaw).sum(1)
 
