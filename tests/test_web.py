@@ -2,6 +2,7 @@
 policy: the robot drawn and moving, the noise meter following epsilon, the speed following vx, reset, no
 request leaving the server; bad input refused in one line before any server socket; clean stops."""
 
+import dataclasses
 import io
 import os
 import shutil
@@ -25,7 +26,7 @@ CLI = [sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exi
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
                  "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-VIEW = {"width": 960, "height": 600}
+VIEW = {"width": 960, "height": 720}
 SCENE_CLIP = {"x": 100, "y": 180, "width": 480, "height": 400}  # around the trunk, clear of the panel and toasts
 
 
@@ -60,10 +61,14 @@ def in_use(port: int) -> bool:
         return False
 
 
-def start_viewer(port: int, *extra: str) -> subprocess.Popen:
-    """`quietpaw play --web` on the shipped policy, returned once it serves (its output read to that line)."""
-    proc = subprocess.Popen([*CLI, "play", str(POLICY), "--web", "--port", str(port), *extra],
+def spawn_viewer(port: int, *extra: str) -> subprocess.Popen:
+    """`quietpaw play --web` on the shipped policy, started."""
+    return subprocess.Popen([*CLI, "play", str(POLICY), "--web", "--port", str(port), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+
+
+def await_serving(proc: subprocess.Popen, port: int) -> subprocess.Popen:
+    """`proc` once it serves (its output read up to that line)."""
     lines = []
     for line in proc.stdout:
         lines.append(line)
@@ -101,7 +106,7 @@ def no_server(monkeypatch):
     ([str(POLICY), "--port", "0"], "--port 0: expected a TCP port number"),
     ([str(POLICY), "--host", "256.1.2.3"], "--host '256.1.2.3': not an IP address or a name"),
     ([str(POLICY), "--host", "192.0.2.7"], "--host 192.0.2.7: not an address of this machine"),  # TEST-NET-1
-    ([str(POLICY), "--host", ""], "--host '': expected an address of this machine"),
+    ([str(POLICY), "--host", ""], "--host '': empty; expected e.g. 127.0.0.1 (this machine only"),
     ([str(POLICY), "--fps", "0"], "--fps = 0.0: expected a positive number"),
 ])
 def test_bad_dir_port_and_host_are_refused_in_one_line(no_server, capsys, args, message):
@@ -124,18 +129,96 @@ def test_a_busy_port_is_refused_in_one_line(no_server, capsys):
                   "or choose another --port\n"
 
 
+# ---------------------------------------------------------------- the session and scene behind the page
+
+
+def test_requests_change_the_session_between_steps_and_a_new_floor_is_heard_afresh():
+    from quietpaw.demo.play import PlaySession
+    from quietpaw.demo.policies import load_play_policy
+
+    session = PlaySession(load_play_policy(POLICY), epsilon=1.0, vx=1.0)
+    try:
+        for _ in range(60):
+            session.step()
+        hard = session.level_db
+        session.request(epsilon=-3.0, vx=9.0, vy=0.2, surface="carpet")  # clamped to [0, 1] and the trained range
+        assert session.epsilon == 1.0 and session.surface == "hard"  # queued, not yet applied
+        session.step()
+        assert session.epsilon == 0.0 and session.vx == session.vx_range[1] and session.vy == 0.2
+        assert session.env.commands[0, :2].tolist() == pytest.approx([session.vx_range[1], 0.2])
+        assert session.surface == "carpet" and session.level_db is None  # no whole window on carpet yet
+        session.request(vx=1.0, epsilon=1.0)
+        for _ in range(60):
+            session.step()
+        assert session.level_db < hard - 20  # the carpet absorbs
+        session.request(restart=True)
+        session.step()
+        assert session.time_s == pytest.approx(session.dt) and session.level_db is None
+        with pytest.raises(ValueError, match="speed"):
+            session.request(speed=1.0)
+        with pytest.raises(ValueError, match="'lava' is not one of"):
+            session.request(surface="lava")
+    finally:
+        session.close()
+
+
+def test_rough_ground_is_drawn_where_the_robot_walks():
+    from quietpaw.demo.play import PlaySession
+    from quietpaw.demo.policies import load_play_policy
+    from quietpaw.demo.web import heightfield_patch
+
+    policy = load_play_policy(POLICY)
+    rough = dataclasses.replace(policy, env=dataclasses.replace(policy.env, terrain="rough"))
+    session = PlaySession(rough, epsilon=1.0, vx=1.0)  # episodes as trained: the field bounds them
+    try:
+        for _ in range(100):
+            session.step()
+        assert session.falls == 0 and session.time_s == pytest.approx(2.0)
+        base = session.env.engine.state().base_pos[0]
+        vertices, faces = heightfield_patch(session.model(), base[:2], 4.0)
+        assert np.abs(vertices[:, :2] - base[:2]).max() <= 2.0 + 1e-6 and len(vertices) > 1000
+        assert faces.max() < len(vertices) and len(faces) == 2 * (np.sqrt(len(vertices)) - 1) ** 2
+        ground = session.env.engine.ground_height(vertices[:, :2].astype(np.float64))
+        assert np.abs(vertices[:, 2] - ground).max() < 1e-4  # the drawn field is the simulated one
+        assert np.ptp(vertices[:, 2]) > 0.02  # and it is rough
+    finally:
+        session.close()
+
+
+def test_meshes_are_simplified_without_moving_them():
+    from scipy.spatial import ConvexHull
+
+    from quietpaw.demo.web import simplified
+
+    rng = np.random.default_rng(0)
+    theta, phi = rng.uniform(0, 2 * np.pi, 4000), np.arccos(rng.uniform(-1, 1, 4000))
+    sphere = np.stack([np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], 1) * 0.05
+    hull = ConvexHull(sphere)
+    faces = hull.simplices.copy()
+    inward = np.einsum("ij,ij->i", np.cross(sphere[faces[:, 1]] - sphere[faces[:, 0]],
+                                            sphere[faces[:, 2]] - sphere[faces[:, 0]]), sphere[faces[:, 0]]) < 0
+    faces[inward] = faces[inward][:, ::-1]  # outward winding
+    vertices, tri = simplified(sphere, faces, 0.01)
+    assert len(tri) < len(faces) / 4
+    assert np.abs(np.linalg.norm(vertices, axis=1) - 0.05).max() < 0.01  # still the sphere
+    normals = np.cross(vertices[tri[:, 1]] - vertices[tri[:, 0]], vertices[tri[:, 2]] - vertices[tri[:, 0]])
+    assert (np.einsum("ij,ij->i", normals, vertices[tri[:, 0]]) > 0).mean() > 0.95  # winding kept
+
+
 # ---------------------------------------------------------------- the page
 
 
 class Page:
     """The viewer's page in a headless Chromium, with every request it made."""
 
-    def __init__(self, playwright, port: int, user_dir: str) -> None:
+    def __init__(self, playwright, user_dir: str) -> None:
         self.context = playwright.chromium.launch_persistent_context(
             user_dir, executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True, viewport=VIEW)
         self.page = self.context.new_page()
         self.requests: list[str] = []
         self.page.on("request", lambda request: self.requests.append(request.url))
+
+    def open(self, port: int) -> None:
         self.page.goto(f"http://127.0.0.1:{port}/")
         self.page.wait_for_selector(".qp-meter", timeout=60_000)
 
@@ -178,11 +261,14 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
     from playwright.sync_api import sync_playwright
 
     port = free_port()
-    viewer = start_viewer(port, "--epsilon", "1", "--vx", "1.0", "--fps", "10")  # software WebGL: spare the CPU
+    viewer = spawn_viewer(port, "--epsilon", "1", "--vx", "1.0", "--fps", "10")  # software WebGL: spare the CPU
     try:
         with sync_playwright() as pw, tempfile.TemporaryDirectory() as user_dir:
-            page = Page(pw, port, user_dir)
-            loud = page.wait(lambda m: m["level"] != "" and m["time"] > 2.0, 30, "a whole level window")
+            page = Page(pw, user_dir)  # the browser starts while the viewer loads
+            await_serving(viewer, port)
+            page.open(port)
+            page.wait(lambda m: m["level"] != "" and m["time"] > 2.0, 30, "a whole level window")
+
             # the robot is drawn, and moves while running only
             first = page.robot_pixels()
             assert first.sum() > 1000, "no robot drawn around the trunk"
@@ -212,28 +298,29 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
             page.wait(lambda m: m["vxCommand"] == 0.3, 5, "the vx command 0.3 m/s")
             page.wait(lambda m: abs(m["vx"] - 0.3) < 0.15, 10, "slowing to 0.3 m/s")
 
+            # reset: a fresh episode, and the page goes on working
+            page.page.get_by_role("button", name="Reset").click()
+            page.wait(lambda m: m["time"] < 1.5, 5, "a fresh episode")
+            hard = page.wait(lambda m: m["time"] > 1.5 and m["level"] != "", 15, "the level after a reset")
+            assert abs(hard["vx"] - 0.3) < 0.15 and hard["falls"] == 0 and hard["rtf"] > 0.5
+            moving = page.robot_pixels()
+            time.sleep(0.5)
+            assert (page.robot_pixels() ^ moving).sum() > 100, "the robot does not move after a reset"
+
             # the floor: carpet reads far quieter than the hard floor under the same gait
-            hard = page.wait(lambda m: m["level"] != "", 5, "a level on the hard floor")
             page.page.get_by_role("combobox").last.click()
             page.page.get_by_role("option", name="carpet").click()
             page.wait(lambda m: m["surface"] == "carpet" and m["level"] != "" and m["level"] < hard["level"] - 10,
                       10, "a quieter reading on carpet")
 
-            # reset: a fresh episode, and the page goes on working
-            page.page.get_by_role("button", name="Reset").click()
-            page.wait(lambda m: m["time"] < 1.5, 5, "a fresh episode")
-            again = page.wait(lambda m: m["time"] > 2.0 and m["level"] != "", 15, "the level after a reset")
-            assert abs(again["vx"] - 0.3) < 0.15 and again["surface"] == "carpet" and again["falls"] == 0
-            moving = page.robot_pixels()
-            time.sleep(0.5)
-            assert (page.robot_pixels() ^ moving).sum() > 100, "the robot does not move after a reset"
-            assert again["rtf"] > 0.5
-
             # offline: every request went to the viewer itself
             origin = f"http://127.0.0.1:{port}"
             assert [u for u in page.requests if not u.startswith((origin, f"blob:{origin}", "data:"))] == []
+            close = page.page.locator(".mantine-Notification-closeButton")  # the software-WebGL notice
+            if close.count():
+                close.first.click()
             page.page.screenshot(path=tmp_path / "viewer.png")
-            if os.environ.get("QUIETPAW_VIEWER_SCREENSHOT"):
+            if os.environ.get("QUIETPAW_VIEWER_SCREENSHOT"):  # docs/viewer.png is taken so
                 shutil.copyfile(tmp_path / "viewer.png", os.environ["QUIETPAW_VIEWER_SCREENSHOT"])
             page.context.close()
         stop_viewer(viewer, signal.SIGTERM, port)
@@ -246,7 +333,7 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_stops_the_server_cleanly():
     port = free_port()
-    viewer = start_viewer(port)
+    viewer = await_serving(spawn_viewer(port), port)
     try:
         assert in_use(port)
         stop_viewer(viewer, signal.SIGINT, port)

@@ -12,14 +12,15 @@ DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8080
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "play", help="watch a policy in the MuJoCo viewer; keys change epsilon and speed live",
+        "play", help="watch a policy in the MuJoCo viewer or a browser (--web); epsilon and speed change live",
         description="Run a policy in the interactive MuJoCo viewer (needs a display), in real time, on the terrain "
                     "it was trained on (flat for an exported policy), "
                     "with its epsilon, velocity command and noise cost shown on screen. Keys: Page Up / Page Down "
                     "epsilon +-0.1; Up / Down forward speed +-0.25 m/s; Left / Right yaw rate +-0.2 rad/s; "
                     "Space pause; Backspace restart. RUN_OR_EXPORT_DIR is a training run directory (last.pt), "
                     "a shipped policy directory (policy.pt), a checkpoint file, or an exported directory "
-                    "(policy.onnx + policy.json from `quietpaw export`).")
+                    "(policy.onnx + policy.json from `quietpaw export`). With --web the same session is served to "
+                    "a browser instead (no display needed; docs/viewer.md), its sliders in place of the keys.")
     p.add_argument("policy", metavar="RUN_OR_EXPORT_DIR", help="run directory, checkpoint, or exported directory")
     p.add_argument("--epsilon", type=float, default=0.5, help="epsilon at the start, in [0, 1] (default: 0.5)")
     p.add_argument("--vx", type=float, default=1.0, help="forward-speed command at the start, m/s (default: 1.0)")
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         run_viewer(session)
         return 0
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):  # Ctrl-C or a kill: leave the loop, stop the server
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # Ctrl-C, a kill, a closed SSH: stop the server
         signal.signal(sig, lambda signum, frame: stop.set())
     try:
         serve(session, WebConfig(host=args.host, port=args.port, frame_hz=args.fps), stop,

@@ -61,9 +61,9 @@ def check_address(host: str, port: int) -> None:
     socket (each address is bound once by a probe, closed at once, as the server will bind it)."""
     if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
         raise ValueError(f"--port {port!r}: expected a TCP port number in 1..65535")
-    hint = "expected an address of this machine, e.g. 127.0.0.1 (the default) or 0.0.0.0 (every interface)"
+    hint = "expected e.g. 127.0.0.1 (this machine only, the default) or 0.0.0.0 (every interface)"
     if not host or not host.strip():
-        raise ValueError(f"--host {host!r}: {hint}")
+        raise ValueError(f"--host {host!r}: empty; {hint}")
     try:
         addresses = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
     except (socket.gaierror, UnicodeError):
@@ -175,6 +175,7 @@ class WebPage:
         self.rough = any(model.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD for g in range(model.ngeom))
         scene = server.scene
         scene.set_up_direction("+z")
+        scene.configure_default_lights(cast_shadow=False)  # nothing casts one: no shadow pass to render
         server.initial_camera.position = (1.0, -1.1, 0.6)  # beside and behind the trunk, which the view follows
         server.initial_camera.look_at = (0.0, 0.0, 0.2)
         self.world = scene.add_frame("/world", show_axes=False)
