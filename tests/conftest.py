@@ -14,7 +14,7 @@ torch.set_num_threads(1)
 def standing_policy(tmp_path_factory):
     """A real one-iteration CNCP checkpoint whose actor's output layer is zeroed, exported: it
     commands the default pose whatever it sees, so the physics alone decides what happens.
-    Trained once per test run; tests that change it work on a copy."""
+    Trained once per test run (its run directory beside it, ../run); tests that change it work on a copy."""
     from quietpaw.deploy.export import export_policy
     from quietpaw.learn.config import NetworkConfig, make_train_config
     from quietpaw.learn.policy import load_policy

@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from quietpaw.cli import main
 
 
+@pytest.mark.slow
 def test_bench_env_json_contract(capsys):
     assert main(["bench", "env", "--num-envs", "8", "--steps", "10", "--threads", "1", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)

@@ -238,6 +238,7 @@ def test_the_pid_error_is_in_normalized_db_units():
     np.testing.assert_allclose(pid.violation().numpy(), 0.3, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_calibrate_cost_measures_a_reference_energy_and_states_it_in_db(capsys):
     import json
 

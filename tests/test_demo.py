@@ -58,6 +58,7 @@ def clips(cncp):
 # ---------------------------------------------------------------- the demo
 
 
+@pytest.mark.slow
 def test_run_demo_writes_valid_outputs(cncp, tmp_path):
     cfg = DemoConfig(epsilons=(0.0, 1.0), speeds=(0.5, 1.5), episodes=1, duration_s=1.0, settle_s=0.4,
                      physics_threads=1, video=True, clip=ClipConfig(seconds=0.4),
@@ -101,6 +102,7 @@ def test_run_demo_writes_valid_outputs(cncp, tmp_path):
     assert len(problems) == 2 and "pareto.png does not decode" in problems[0] and "table.md" in problems[1]
 
 
+@pytest.mark.slow
 def test_demo_cli_prints_the_table(cncp, tmp_path, capsys):
     rc = main(["demo", "--policy", str(cncp), "--out", str(tmp_path), "--epsilons", "0", "1", "--speeds", "1",
                "--episodes", "1", "--duration", "2.2", "--no-video", "--no-progress", "--torch-threads", "1",
@@ -111,6 +113,7 @@ def test_demo_cli_prints_the_table(cncp, tmp_path, capsys):
     assert "table.md" in out and (tmp_path / "summary.json").is_file()
 
 
+@pytest.mark.slow
 def test_demo_errors_name_the_problem(cncp, tmp_path, capsys):
     missing = tmp_path / "no-such-policy"
     assert main(["demo", "--policy", str(missing), "--out", str(tmp_path), "--no-progress"]) == 2
@@ -127,6 +130,7 @@ def test_demo_errors_name_the_problem(cncp, tmp_path, capsys):
         load_conditioned(ppo)
 
 
+@pytest.mark.slow
 def test_checkpoint_path_resolution(cncp, tmp_path):
     assert checkpoint_path(cncp) == cncp / "last.pt"
     assert checkpoint_path(cncp / "best.pt") == cncp / "best.pt"
@@ -143,6 +147,7 @@ def test_checkpoint_path_resolution(cncp, tmp_path):
 SHIPPED = Path(__file__).resolve().parents[1] / SHIPPED_POLICY
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not SHIPPED.is_dir(), reason=f"no shipped policy at {SHIPPED_POLICY} yet")
 def test_shipped_policy_is_quieter_at_epsilon_0(tmp_path):
     cfg = DemoConfig(epsilons=(0.0, 1.0), episodes=1, duration_s=6.0, physics_threads=1, video=False)
@@ -154,6 +159,7 @@ def test_shipped_policy_is_quieter_at_epsilon_0(tmp_path):
 # ---------------------------------------------------------------- clips and the noise meter
 
 
+@pytest.mark.slow
 def test_clips_hold_frames_and_a_consistent_meter(clips):
     recording, cfg = clips
     assert [c.epsilon for c in recording.clips] == [1.0, 0.0]
@@ -177,6 +183,7 @@ def test_trailing_mean():
 # ---------------------------------------------------------------- frames and video files
 
 
+@pytest.mark.slow
 @needs_gl
 def test_renders_frames_with_overlay(clips):
     from quietpaw.demo.render import ClipRenderer, draw_overlay, heading_deg
@@ -211,6 +218,7 @@ def test_write_video_round_trip(tmp_path, fmt):
 # ---------------------------------------------------------------- quietpaw play
 
 
+@pytest.mark.slow
 def test_play_session_applies_keys_between_steps(cncp):
     session = P.PlaySession(load_play_policy(cncp), epsilon=0.5, vx=1.0)
     try:
@@ -246,6 +254,7 @@ def test_play_session_applies_keys_between_steps(cncp):
         P.PlaySession(load_play_policy(cncp), vx=5.0)
 
 
+@pytest.mark.slow
 def test_play_runs_an_exported_policy_like_its_checkpoint(cncp, tmp_path):
     from quietpaw.deploy.contract import ContractError
     from quietpaw.deploy.export import export_run
@@ -268,6 +277,7 @@ def test_play_runs_an_exported_policy_like_its_checkpoint(cncp, tmp_path):
         load_play_policy(tmp_path / "export")
 
 
+@pytest.mark.slow
 def test_an_export_for_another_environment_is_named_by_its_field(cncp, tmp_path):
     """`exported_env` checks every field the export writes from the environment (`env_contract`)."""
     from quietpaw.demo.policies import exported_env
@@ -298,6 +308,7 @@ def test_quieter_verdict_compares_what_the_table_shows():
     assert [r.split("|")[1].strip() for r in rows] == ["0", "0.5", "1", "0", "1"]  # by vx, then epsilon
 
 
+@pytest.mark.slow
 def test_demo_without_opengl_still_writes_table_and_plots(cncp, tmp_path):
     # MUJOCO_GL=disable: mujoco imports but has no OpenGL at all, on any machine.
     cmd = [sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "demo",

@@ -119,6 +119,7 @@ def _state(q, now, tick, quat=(1.0, 0, 0, 0), remote=None, dq=None):
                       remote or msgs.Remote(), tick, now)
 
 
+@pytest.mark.slow
 def test_controller_ramps_stands_hands_over_and_latches_damping_on_a_fall(standing_policy):
     policy = load_exported(standing_policy)
     c = policy.contract
@@ -140,6 +141,7 @@ def test_controller_ramps_stands_hands_over_and_latches_damping_on_a_fall(standi
     assert ctrl.tick(_state(q, 2.02, 101), 2.02).is_damping  # latched, even upright again
 
 
+@pytest.mark.slow
 def test_controller_damps_on_stale_state_nan_and_operator_stop(standing_policy):
     policy = load_exported(standing_policy)
     cfg = BridgeConfig(epsilon=0.5, safety=SafetyConfig(ramp_s=0.1, stand_s=0.0, stale_s=0.1))
@@ -162,6 +164,7 @@ def test_controller_damps_on_stale_state_nan_and_operator_stop(standing_policy):
     assert ctrl.mode is Mode.DAMPING and "L2+B" in ctrl.reason
 
 
+@pytest.mark.slow
 def test_operator_inputs_change_epsilon_and_velocity_within_limits(standing_policy):
     ctrl = Go2Controller(load_exported(standing_policy), BridgeConfig(epsilon=0.9, max_vx=1.5))
     q = ctrl.contract.default_joint_pos
@@ -182,6 +185,7 @@ def test_operator_inputs_change_epsilon_and_velocity_within_limits(standing_poli
     assert ctrl.velocity[0] == pytest.approx(1.5)  # 0.75 + 1.0, clipped to max_vx
 
 
+@pytest.mark.slow
 def test_controller_with_a_governor_sets_epsilon_and_only_lowers_the_speed(standing_policy):
     from quietpaw.config import ConfigError
     from quietpaw.deploy.governor import GovernorConfig
@@ -283,6 +287,7 @@ BAD_INPUT = [  # (case, exported-directory edit or None, BridgeConfig options, e
 ]
 
 
+@pytest.mark.slow
 def test_bad_input_is_refused_before_any_command(standing_policy, tmp_path):
     """Every bad input of BAD_INPUT, run against a live simulated Go2 on the same DDS domain, is refused
     before anything reaches the robot: the robot saw no rt/lowcmd writer, no service request (CheckMode,
@@ -323,6 +328,7 @@ def test_bad_input_is_refused_before_any_command(standing_policy, tmp_path):
                     "stand_down_at": None}, robot_out
 
 
+@pytest.mark.slow
 def test_controller_refuses_motor_values_the_go2_cannot_take(standing_policy):
     """The bridge checks the contract again itself (a contract built in memory never passed load_exported):
     dropping that check from Go2Controller fails this test."""
@@ -353,6 +359,7 @@ def test_go2_bounds_are_the_robot_models():
                for n in go2.JOINT_NAMES)
 
 
+@pytest.mark.slow
 def test_link_maps_motors_by_name_and_sends_nothing_non_finite():
     """Real DDS on loopback through DdsLink. Catches three mutations: ignoring the FR, FL, RR, RL motor
     reorder when reading rt/lowstate, ignoring it when writing rt/lowcmd (the controller tests feed the
@@ -460,6 +467,7 @@ def _log(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(standing_policy, tmp_path):
     report = tmp_path / "robot.json"
     robot = _robot(DOMAIN, report, "--tip-after", "4.0", "--remote-ly", "0:0,2:0.5")
@@ -497,6 +505,7 @@ def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(stan
     assert last["kp"] == [0.0] * 12 and last["kd"] == [3.0] * 12  # left in damping
 
 
+@pytest.mark.slow
 def test_dds_ctrl_c_leaves_the_robot_in_damping(standing_policy, tmp_path):
     report = tmp_path / "robot.json"
     robot = _robot(DOMAIN + 1, report)
@@ -519,6 +528,7 @@ def test_dds_ctrl_c_leaves_the_robot_in_damping(standing_policy, tmp_path):
     del commands, dp, domain
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
                     reason=f"no trained exported policy at {TRAINED} (set QUIETPAW_TRAINED_POLICY)")
 def test_dds_bridge_walks_forward_with_a_trained_policy(tmp_path):

@@ -91,6 +91,7 @@ def test_monotone_cost_rises_with_force_and_impact_speed_and_is_bounded():
     assert np.all(np.diff(lit) <= 0) and lit[0] > lit[-1]
 
 
+@pytest.mark.slow
 def test_same_seed_same_trajectory_other_seed_differs():
     def run(seed):
         env = Go2Env(EnvConfig(), 4, seed=seed, num_threads=1)
@@ -191,6 +192,7 @@ def test_rough_spawns_leave_a_whole_episode_at_the_fastest_command_on_the_field(
     EnvConfig(terrain="flat", rough=TerrainConfig(size_m=40.0))  # flat ground has no edge
 
 
+@pytest.mark.slow
 def test_bad_config_values_raise_clear_errors():
     with pytest.raises(ConfigError, match="-3"):
         Go2Env(EnvConfig(), -3)
@@ -256,6 +258,7 @@ def test_kinematics_of_a_tilted_moving_trunk():
                                atol=1e-12)
 
 
+@pytest.mark.slow
 def test_standing_under_a_walking_command_ends_the_episode_as_a_stall_after_stall_s():
     """Zero actions hold the default pose: the robot stands. Under 1 m/s it stalls after stall_s
     (a terminal, not a time-out, so the trainer gives it the fall cost); under 0.1 m/s, below
@@ -289,6 +292,7 @@ def test_configs_saved_before_stalls_load_without_them():
     assert from_dict(EnvConfig, saved).stall_s == 0.0 and EnvConfig().stall_s > 0
 
 
+@pytest.mark.slow
 def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monkeypatch):
     """randomize(elliptic_cone) gives those environments exactly the physics of a scene_mjx
     compiled with the elliptic cone (and its solver iterations), as `sim.cone = "elliptic"` does for

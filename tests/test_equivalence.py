@@ -40,6 +40,7 @@ def training_metrics(iterations: int = 20) -> list[dict[str, float]]:
         env.close()
 
 
+@pytest.mark.slow
 def test_twenty_cncp_iterations_match_the_reference():
     with open(REFERENCE, newline="") as f:
         reference = list(csv.DictReader(f))

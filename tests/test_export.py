@@ -41,6 +41,7 @@ def onnx_actions(path, obs: np.ndarray) -> np.ndarray:
     return session.run(["actions"], {"obs": obs.astype(np.float32)})[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["cncp", "rc", "ppo"])
 def test_onnx_reproduces_the_torch_policy_with_clipping_inside(runs, method, tmp_path):
     result = export_run(runs[method], tmp_path, checkpoint="last")
@@ -58,6 +59,7 @@ def test_onnx_reproduces_the_torch_policy_with_clipping_inside(runs, method, tmp
     assert np.abs(got).max() <= clip
 
 
+@pytest.mark.slow
 def test_rc_graph_uses_the_ten_epsilon_copies_as_given(runs, tmp_path):
     export_run(runs["rc"], tmp_path)
     policy = load_policy(runs["rc"] / "best.pt")
@@ -70,6 +72,7 @@ def test_rc_graph_uses_the_ten_epsilon_copies_as_given(runs, tmp_path):
     np.testing.assert_allclose(a_same, policy.act(obs, 0.5).numpy(), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_policy_json_validates_against_the_schema_and_states_the_training_setup(runs, tmp_path):
     export_run(runs["cncp"], tmp_path)
     meta = json.loads((tmp_path / "policy.json").read_text())
@@ -91,6 +94,7 @@ def test_policy_json_validates_against_the_schema_and_states_the_training_setup(
     assert ppo["epsilon_range"] is None and "epsilon" not in [t["name"] for t in ppo["observation"]]
 
 
+@pytest.mark.slow
 def test_contract_observation_reproduces_the_environment_observation(runs, tmp_path):
     """Built from measured state by the contract's rules (gait clock from time since start,
     command defaults, q - default, previous raw action), the observation equals the env's."""
@@ -118,6 +122,7 @@ def test_contract_observation_reproduces_the_environment_observation(runs, tmp_p
         env.close()
 
 
+@pytest.mark.slow
 def test_history_frames_are_stacked_oldest_first(runs, tmp_path):
     export_run(runs["cncp"], tmp_path)
     exported = load_exported(tmp_path)
@@ -132,6 +137,7 @@ def test_history_frames_are_stacked_oldest_first(runs, tmp_path):
     assert second[0, -1] == pytest.approx(0.9) and second[0, c.frame_dim - 1] == pytest.approx(0.2)
 
 
+@pytest.mark.slow
 def test_export_refuses_non_finite_weights(runs, tmp_path):
     policy = load_policy(runs["cncp"] / "last.pt")
     with torch.no_grad():
@@ -141,6 +147,7 @@ def test_export_refuses_non_finite_weights(runs, tmp_path):
     assert not (tmp_path / "policy.onnx").exists()
 
 
+@pytest.mark.slow
 def test_cli_export_writes_both_files_and_rejects_a_missing_checkpoint(runs, tmp_path, capsys):
     assert main(["export", str(runs["cncp"]), "--checkpoint", "last", "--out", str(tmp_path / "x")]) == 0
     assert (tmp_path / "x" / "policy.onnx").is_file() and (tmp_path / "x" / "policy.json").is_file()
@@ -148,6 +155,7 @@ def test_cli_export_writes_both_files_and_rejects_a_missing_checkpoint(runs, tmp
     assert "checkpoint nope.pt does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_refused_export_leaves_the_previous_export_intact(runs, tmp_path, monkeypatch):
     """Before, the files were written into OUT and checked there: a refused export had already replaced
     a good one. Now they are staged next to OUT and moved in only once verified; other files stay."""
@@ -165,6 +173,7 @@ def test_a_refused_export_leaves_the_previous_export_intact(runs, tmp_path, monk
     assert (out / "policy.json").read_bytes() != before["policy.json"] and (out / "README.md").read_text() == "kept\n"
 
 
+@pytest.mark.slow
 def test_export_never_writes_joint_limits_wider_than_the_robots(runs, tmp_path):
     """scene_mjx lets the rear thighs reach -1.5708 rad; the Go2 (and the full model) stops at -0.5236."""
     export_run(runs["ppo"], tmp_path)
@@ -174,6 +183,7 @@ def test_export_never_writes_joint_limits_wider_than_the_robots(runs, tmp_path):
     assert limits[go2.JOINT_NAMES.index("RL_thigh_joint")].tolist() == [-0.5236, 3.4907]
 
 
+@pytest.mark.slow
 def test_cli_export_refuses_an_output_that_is_a_file_before_exporting(runs, tmp_path, capsys):
     target = tmp_path / "taken"
     target.write_text("not a directory\n")
@@ -198,6 +208,7 @@ def test_the_shipped_policy_directory_exports_as_it_is(tmp_path):
     assert cost["form"] == "acoustic" and cost["e_ref"] == 2.2 and cost["delta_l_db"] == 20.0
 
 
+@pytest.mark.slow
 def test_the_onnx_file_describes_itself_and_a_disagreeing_policy_json_is_refused(tmp_path):
     """The contract rides in the ONNX metadata_props: a lone policy.onnx loads and walks in sim2sim;
     next to a policy.json that was edited after the export, it is refused naming the field."""

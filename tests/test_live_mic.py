@@ -34,6 +34,7 @@ def recording(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_wav_played_in_real_time_through_the_live_path_reads_the_known_level(recording):
     cfg = LiveMicConfig(window_s=0.5, background_s=0.6, warmup_s=0.2)
     mic = LiveMic(WavInput(recording), Calibration.from_gain_db(GAIN_DB), cfg)

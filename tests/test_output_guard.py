@@ -38,6 +38,7 @@ def export(standing_policy, tmp_path):
     return copy
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", [
     ["sim2sim", "{E}", "--duration", "0.5", "--settle", "0", "--csv", "{E}/policy.json"],
     ["sim2sim", "{E}", "--compare", "--duration", "0.5", "--settle", "0", "--report", "{E}/policy.onnx"],
@@ -56,6 +57,7 @@ def test_no_output_lands_on_the_policy_it_reads(export, tmp_path, capsys, comman
     assert snapshot(export) == before
 
 
+@pytest.mark.slow
 def test_the_message_names_the_option_the_file_and_where_a_symlink_leads(export, tmp_path, capsys):
     os.symlink(export / "policy.json", tmp_path / "link")
     err = refused(capsys, ["sim2sim", str(export), "--duration", "0.5", "--csv", str(tmp_path / "link")],

@@ -32,6 +32,7 @@ def test_training_refuses_nonsense_physics(tmp_path, capsys, override, named):
     assert not run_dir.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("options, named", [(["--duration", "1e9"], "duration_s = 1000000000.0 s"),
                                             (["--physics-dt", "1e-7"], "physics_dt = 1e-07 s")])
 def test_sim2sim_has_bounded_durations_and_steps(standing_policy, tmp_path, capsys, options, named):  # noqa: F811
@@ -40,6 +41,7 @@ def test_sim2sim_has_bounded_durations_and_steps(standing_policy, tmp_path, caps
     assert not (tmp_path / "s.csv").exists()
 
 
+@pytest.mark.slow
 def test_deploy_refuses_an_endless_background_before_anything_moves(standing_policy, tmp_path, capsys):  # noqa: F811
     mic = tmp_path / "mic.wav"
     with wave.open(str(mic), "wb") as w:

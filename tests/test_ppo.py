@@ -148,6 +148,7 @@ def value_losses(trainer: Trainer) -> tuple[float, float]:
             float((v_c - st.cost_returns.flatten()).square().mean()))
 
 
+@pytest.mark.slow
 def test_updates_on_the_real_go2_task_reduce_the_value_losses():
     # fall_cost 0: the regression is checked on the plain cost stream (falls add a large
     # constant target that one update cannot fit)
@@ -206,6 +207,7 @@ def test_time_outs_are_bootstrapped_and_morl_pays_the_weighted_cost():
     assert (trainer.current_lagrange() == 0).all()  # MORL is unconstrained
 
 
+@pytest.mark.slow
 def test_cncp_has_a_multiplier_per_env_and_saferl_one_shared():
     lagrange = {}
     for method, extra in (("cncp", {}), ("saferl", {"epsilon": 0.0})):

@@ -72,6 +72,7 @@ def test_the_clamp_stays_inside_a_range_narrower_than_twice_the_margin():
     assert (t >= limits[:, 0]).all() and (t <= limits[:, 1]).all()
 
 
+@pytest.mark.slow
 def test_the_controller_refuses_a_joint_range_no_wider_than_the_margins(standing_policy):  # noqa: F811
     policy = load_exported(standing_policy)
     limits = policy.contract.joint_limits.copy()
@@ -105,6 +106,7 @@ def test_sustained_saturation_of_the_rate_limit_is_a_fault():
     assert ctrl.mode is Mode.DAMPING and "held at the rate limit 0.5 rad/s" in ctrl.reason
 
 
+@pytest.mark.slow
 def test_skipping_the_preflight_says_what_it_skips(standing_policy, capsys):  # noqa: F811
     policy = load_exported(standing_policy)
     cfg = BridgeConfig(interface="lo", preflight=False)
@@ -113,6 +115,7 @@ def test_skipping_the_preflight_says_what_it_skips(standing_policy, capsys):  # 
     assert err.startswith("WARNING: pre-flight SKIPPED") and "falls within 3 s" in err and "60 rad/s" in err
 
 
+@pytest.mark.slow
 def test_the_shipped_policy_passes_the_preflight_at_its_start_commands():
     policy = load_exported(SHIPPED)
     for velocity, eps in (((0.0, 0.0, 0.0), 0.5), ((1.5, 0.0, 0.0), 1.0), ((1.5, 0.0, 0.0), 0.0)):
@@ -149,6 +152,7 @@ def _huge_output_onnx(obs_dim: int) -> bytes:
     return buffer.getvalue()
 
 
+@pytest.mark.slow
 def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, tmp_path):  # noqa: F811
     """Against a live simulated Go2: the robot sees no rt/lowcmd writer, no request and no command."""
     from cyclonedds.sub import DataReader

@@ -20,6 +20,7 @@ def shipped():
     return policy, probe(policy, CFG, physics_threads=2)
 
 
+@pytest.mark.slow
 def test_the_shipped_policy_has_a_wide_monotone_knob_on_both_cones(shipped):
     _, p = shipped
     assert p["probe_knob_mjx_db"] > 5.0  # 8.7 dB(A) over 20 s episodes (benchmarks/knob.py)
@@ -30,6 +31,7 @@ def test_the_shipped_policy_has_a_wide_monotone_knob_on_both_cones(shipped):
     assert p["probe_quiet_db_a"] < 80.0  # the quiet end at 1 m/s: 75.9 dB(A) over 20 s
 
 
+@pytest.mark.slow
 def test_a_tighter_tracking_limit_fails_its_gate_and_costs_the_penalty(shipped):
     policy, p = shipped
     strict = dataclasses.replace(CFG, max_tracking_error=p["probe_worst_tracking_error"] / 2)

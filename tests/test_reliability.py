@@ -135,6 +135,7 @@ def test_the_robot_model_unavailable_offline_names_menagerie_root(capsys, tmp_pa
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_sim2sim_refuses_a_zero_physics_step_and_commands_beyond_training(capsys, standing_policy):
     """--physics-dt 0 divided by zero (traceback); --vx 1e9 was accepted."""
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--physics-dt", "0"], "physics_dt = 0.0 s")

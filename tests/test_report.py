@@ -103,6 +103,7 @@ def report(tmp_path_factory):
 VIOLATION, TRACKING = "Avg normalized cost violation ↓", "Avg tracking error (m/s) ↓"
 
 
+@pytest.mark.slow
 def test_table1_cells_are_seed_means_with_the_lowest_in_bold(report):
     _, text, rows = report
     cells = table1_cells(text)
@@ -116,17 +117,20 @@ def test_table1_cells_are_seed_means_with_the_lowest_in_bold(report):
     assert cells[(TRACKING, "PPO (unconstrained)")][0] == "0.250 ± 0.000"
 
 
+@pytest.mark.slow
 def test_table1_morl_violation_uses_descending_epsilon_matching(report):
     cells = table1_cells(report[1])
     # weights ascending -> eps 1.0, 0.8, ..., 0; violations 0, .05, .15, .25 x5 -> 1.45 / 8
     assert cells[(VIOLATION, "Oracle MORL")] == ["0.181 ± 0.000", "0.181 ± 0.000"]
 
 
+@pytest.mark.slow
 def test_table1_shows_dash_without_data(report):
     cells = table1_cells(report[1])
     assert cells[(VIOLATION, "PPO (unconstrained)")] == ["—", "—"]
 
 
+@pytest.mark.slow
 def test_morl_without_one_run_per_epsilon_shows_dash(tmp_path):
     folder = write_csv(tmp_path / "eval", synthetic_rows(morl_runs=7))
     cells = table1_cells(write_report([folder], tmp_path / "out").read_text())
@@ -134,6 +138,7 @@ def test_morl_without_one_run_per_epsilon_shows_dash(tmp_path):
     assert cells[(TRACKING, "Oracle MORL")] == ["0.500 ± 0.000", "0.600 ± 0.000"]
 
 
+@pytest.mark.slow
 def test_a_preface_stands_right_after_the_title(tmp_path):
     folder = write_csv(tmp_path / "eval", synthetic_rows())
     plain = write_report([folder], tmp_path / "plain").read_text().split("\n\n")
@@ -148,6 +153,7 @@ def expected_front_metric(rows, method, terrain, vx, seed, ref=(1.0, 1.5)):
     return 100 * hypervolume(front, (1, 1)), 100 * sparsity_std(front)
 
 
+@pytest.mark.slow
 def test_table2_hypervolume_per_speed_and_average_with_best_in_bold(report):
     _, text, rows = report
     table = {r[0]: r[1:] for r in table_rows(text, "### Even terrain")}
@@ -163,6 +169,7 @@ def test_table2_hypervolume_per_speed_and_average_with_best_in_bold(report):
     assert stat_text(sparsity) in table["1"][5]  # columns: HV x3, sparsity-std x3, PGMORL x3
 
 
+@pytest.mark.slow
 def test_report_states_reference_point_and_normalization(report):
     text = report[1]
     assert "×10⁻²" in text
@@ -170,6 +177,7 @@ def test_report_states_reference_point_and_normalization(report):
     assert "tracking error / 1.5 m/s" in text
 
 
+@pytest.mark.slow
 def test_figures_are_linked_and_decode(report):
     path, text, _ = report
     names = {"pareto_flat.png", "pareto_rough.png", "epsilon_curves_flat.png",
@@ -199,6 +207,7 @@ def test_bad_values_are_named(tmp_path):
         write_report([tmp_path / "bad"], tmp_path / "out", ref=(1.0, 0.0))
 
 
+@pytest.mark.slow
 def test_cli_writes_the_report_for_the_terrains_present(tmp_path, capsys):
     rows = [r for r in synthetic_rows() if r["method"] == "cncp" and r["terrain"] == "rough"]
     folder = write_csv(tmp_path / "eval", rows)

@@ -93,6 +93,7 @@ def reference_episode(run_dir, epsilon, vx, episode):
             float(np.mean(speed)))
 
 
+@pytest.mark.slow
 def test_eval_csv_has_the_report_schema_and_one_row_per_cell(runs, evaluated):
     _, header, rows = evaluated
     assert tuple(header) == COLUMNS and set(REQUIRED_COLUMNS) <= set(header)
@@ -112,6 +113,7 @@ def test_eval_csv_has_the_report_schema_and_one_row_per_cell(runs, evaluated):
     assert any(float(r["violation"]) > 0 for r in rows) and any(float(r["violation"]) == 0 for r in rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method, epsilon, vx", [("cncp", 0.0, 1.5), ("cncp", 1.0, 1.5), ("saferl", 0.2, 0.5)])
 def test_a_cell_matches_direct_single_env_rollouts(runs, evaluated, method, epsilon, vx):
     _, _, rows = evaluated
@@ -134,6 +136,7 @@ def test_a_cell_matches_direct_single_env_rollouts(runs, evaluated, method, epsi
     assert float(row["impact_force_top10"]) == pytest.approx(top.mean(), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_only_the_first_episode_of_each_environment_counts(tmp_path):
     # A real run whose task ends an episode at 0.02 rad of trunk tilt: it "falls" within a few
     # steps, is reset by Go2Env and falls again; only the first episode may count.
@@ -150,18 +153,21 @@ def test_only_the_first_episode_of_each_environment_counts(tmp_path):
     assert math.isfinite(row["db_a"])
 
 
+@pytest.mark.slow
 def test_epsilon_reaches_the_conditioned_policy(evaluated):
     _, _, rows = evaluated
     costs = {float(r["epsilon"]): float(r["cost"]) for r in rows if r["method"] == "cncp" and float(r["vx"]) == 1.5}
     assert len(set(costs.values())) == len(DEFAULT_EPSILONS)  # each cell ran with its own epsilon
 
 
+@pytest.mark.slow
 def test_report_reads_the_eval_dir(evaluated, tmp_path):
     out, _, _ = evaluated
     text = write_report([out], tmp_path / "report").read_text()
     assert METHODS["cncp"].label in text and METHODS["saferl"].label in text
 
 
+@pytest.mark.slow
 def test_cli_writes_refuses_to_overwrite_and_forces(runs, tmp_path, capsys):
     out = tmp_path / "cli"
     args = ["eval", str(runs["cncp"]), "--out", str(out), "--epsilons", "0.5", *FAST]
@@ -176,6 +182,7 @@ def test_cli_writes_refuses_to_overwrite_and_forces(runs, tmp_path, capsys):
     assert main([*args, "--force"]) == 0
 
 
+@pytest.mark.slow
 def test_terrain_mismatches_warn(runs, tmp_path, capsys):
     _, warnings = plan_runs([runs["cncp"]], GridConfig(terrain="rough", physics_threads=1))
     assert warnings == [f"run {runs['cncp'].name} was trained on flat terrain and is evaluated on rough"]
@@ -189,6 +196,7 @@ def test_terrain_mismatches_warn(runs, tmp_path, capsys):
             ("cncp", "flat", f"{e}") for e in DEFAULT_EPSILONS} | {("ppo", "rough", "")}
 
 
+@pytest.mark.slow
 def test_a_rough_field_too_small_for_an_episode_is_refused_but_never_held_against_a_flat_run(tmp_path, capsys):
     """A run keeps the rough-ground settings of its day (here the 40 m field, before the field held a
     whole episode); only a run trained on rough ground used them."""
@@ -208,6 +216,7 @@ def test_a_rough_field_too_small_for_an_episode_is_refused_but_never_held_agains
     assert "rough.size_m = 40 m: too small" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_unknown_method_and_missing_checkpoint_name_the_run(runs, tmp_path):
     odd = tmp_path / "odd"
     shutil.copytree(runs["cncp"], odd)
@@ -224,6 +233,7 @@ def test_unknown_method_and_missing_checkpoint_name_the_run(runs, tmp_path):
         plan_run(odd, GRID)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extra, message", [
     (["--epsilons", "0.1"], "(method saferl) is not conditioned on epsilon: it is evaluated at its training "
                             "epsilon 0.2 only"),
@@ -239,6 +249,7 @@ def test_bad_inputs_give_clear_errors(runs, tmp_path, capsys, extra, message):
     assert not (out / "eval.csv").exists()
 
 
+@pytest.mark.slow
 def test_probe_is_a_fixed_evaluation_from_the_same_initial_states(runs):
     from quietpaw.evaluate.probe import ProbeConfig, probe
 
@@ -257,6 +268,7 @@ def test_probe_is_a_fixed_evaluation_from_the_same_initial_states(runs):
     assert "probe_knob_db" not in saferl
 
 
+@pytest.mark.slow
 def test_cost_form_measures_a_run_with_another_noise_cost(runs, tmp_path):
     grid = dataclasses.replace(GRID, epsilons=(1.0,), speeds=(1.0,), episodes=1, audio=False)
     own = evaluate_runs([runs["cncp"]], tmp_path / "own", grid, progress=False).rows[0]

@@ -54,6 +54,7 @@ def test_a_policy_directory_is_never_taken_for_a_run(tmp_path, capsys, extra):
     assert snapshot(policy) == before
 
 
+@pytest.mark.slow
 def test_a_resume_refused_for_its_options_leaves_an_unstarted_run_as_it_was(run2, tmp_path, capsys):
     unstarted = tmp_path / "unstarted"
     unstarted.mkdir()
@@ -65,6 +66,7 @@ def test_a_resume_refused_for_its_options_leaves_an_unstarted_run_as_it_was(run2
     assert snapshot(unstarted) == before
 
 
+@pytest.mark.slow
 def test_the_memory_check_of_a_restart_comes_before_its_files_change(run2, tmp_path, capsys):
     unstarted = tmp_path / "unstarted"
     unstarted.mkdir()
@@ -76,6 +78,7 @@ def test_the_memory_check_of_a_restart_comes_before_its_files_change(run2, tmp_p
     assert snapshot(unstarted) == before
 
 
+@pytest.mark.slow
 def test_force_with_an_impossible_probe_keeps_the_old_run(run2, tmp_path, capsys):
     kept = tmp_path / "kept"
     shutil.copytree(run2, kept)
@@ -103,6 +106,7 @@ def iterations(run_dir: Path) -> list[dict]:
     return rows
 
 
+@pytest.mark.slow
 def test_a_metrics_csv_cut_in_a_row_is_rebuilt_from_the_checkpoint_without_a_gap(run2, tmp_path, capsys):
     run_dir = tmp_path / "cut"
     shutil.copytree(run2, run_dir)
@@ -117,6 +121,7 @@ def test_a_metrics_csv_cut_in_a_row_is_rebuilt_from_the_checkpoint_without_a_gap
     assert rows[1]["reward_per_step"] == "nan" and rows[0]["reward_per_step"] != "nan"
 
 
+@pytest.mark.slow
 def test_a_hand_edited_config_json_is_named_on_resume_and_never_overwritten(run2, tmp_path, capsys):
     run_dir = tmp_path / "edited"
     shutil.copytree(run2, run_dir)
@@ -134,6 +139,7 @@ def test_a_hand_edited_config_json_is_named_on_resume_and_never_overwritten(run2
     runner.close()
 
 
+@pytest.mark.slow
 def test_init_from_the_runs_own_checkpoint_with_force_keeps_its_rows(run2, tmp_path):
     run_dir = tmp_path / "again"
     shutil.copytree(run2, run_dir)

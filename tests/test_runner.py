@@ -44,6 +44,7 @@ def iterations_in_csv(run_dir) -> list[int]:
     return [int(r[0]) for r in rows[1:]]
 
 
+@pytest.mark.slow
 def test_resume_keeps_the_command_curriculum_it_had_reached(trained, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(trained[0], run_dir)
@@ -62,6 +63,7 @@ def test_resume_keeps_the_command_curriculum_it_had_reached(trained, tmp_path):
         runner.close()
 
 
+@pytest.mark.slow
 def test_resume_continues_at_the_checkpoint_with_identical_optimizer_state(trained, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(trained[0], run_dir)
@@ -94,6 +96,7 @@ def test_resume_continues_at_the_checkpoint_with_identical_optimizer_state(train
         Runner.resume(run_dir, iterations=1)
 
 
+@pytest.mark.slow
 def test_corrupted_checkpoint_gives_a_clear_error_naming_the_file(trained, tmp_path, capsys):
     run_dir = tmp_path / "broken"
     shutil.copytree(trained[0], run_dir)
@@ -108,6 +111,7 @@ def test_corrupted_checkpoint_gives_a_clear_error_naming_the_file(trained, tmp_p
     assert str(run_dir / "last.pt") in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_loaded_policy_acts_like_the_trained_actor(trained):
     run_dir, runner = trained
     policy = load_policy(run_dir)
@@ -126,6 +130,7 @@ def test_loaded_policy_acts_like_the_trained_actor(trained):
         policy.act(obs, 1.5)
 
 
+@pytest.mark.slow
 def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
     run_dir = tmp_path / "ppo"
     args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1", *CLI_SMALL]
@@ -141,6 +146,7 @@ def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
     assert iterations_in_csv(run_dir) == [1, 2]
 
 
+@pytest.mark.slow
 def test_a_run_fine_tuned_from_a_checkpoint_continues_its_state_under_its_own_config(trained, tmp_path, capsys):
     """--init-from: the checkpoint's trainer state, iteration and metrics rows, the config changed on top,
     best.pt anew; a fine-tuning run stopped before its first checkpoint starts from the source again."""
@@ -220,6 +226,7 @@ def test_resume_rewrites_an_older_metrics_csv_in_todays_columns(tmp_path):
         read_metrics(path, path.read_bytes(), 1, 192, 1.0)
 
 
+@pytest.mark.slow
 def test_metrics_are_declared_once_and_logged(trained):
     run_dir, _ = trained
     with open(run_dir / "metrics.csv", newline="") as f:
@@ -240,6 +247,7 @@ def test_cuda_asked_for_without_one_is_a_one_line_error(tmp_path, capsys):
     assert "CUDA is not available" in err and "\n" not in err and not run_dir.exists()
 
 
+@pytest.mark.slow
 def test_the_method_table_and_the_train_command_import_without_torch():
     code = ("import sys, quietpaw.learn.methods, quietpaw.learn.config, quietpaw.cli.train; "
             "assert 'torch' not in sys.modules, 'torch imported'")
@@ -270,6 +278,7 @@ def test_released_gait_terms_decay_to_zero_while_the_others_keep_the_final_scale
     assert old.released == () and gait_term_scales(old, 1000, 1000)["feet_clearance"] == 0.25
 
 
+@pytest.mark.slow
 def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_path, capsys):
     """Before the lock, two `quietpaw train` on one directory both ran and interleaved two seeds into
     one metrics.csv. The holder here is a Runner of this process; the lock is released with it."""
@@ -287,6 +296,7 @@ def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_pat
     assert main([*args, "--force"]) == 0 and iterations_in_csv(run_dir) == [1]
 
 
+@pytest.mark.slow
 def test_the_lock_of_a_killed_writer_is_released(tmp_path):
     """flock is dropped by the kernel when its process dies, kill -9 included: no stale lock to clear."""
     run_dir = tmp_path / "run"
@@ -298,6 +308,7 @@ def test_the_lock_of_a_killed_writer_is_released(tmp_path):
     RunLock(run_dir).release()  # ... but the lock is free
 
 
+@pytest.mark.slow
 def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_over(tmp_path, capsys):
     """Before, such a run could be neither resumed (no last.pt) nor restarted without --force. Also:
     --checkpoint-every sets the interval and may change with --resume; orphan temporaries of a crash
@@ -322,6 +333,7 @@ def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_over(tmp_
     assert "no run to resume in" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("umask", [0o022, 0o077])
 def test_run_files_get_the_users_umask(tmp_path, umask):
     """tempfile.mkstemp made every file 0600 whatever the umask; now 0666 & ~umask, as open() gives."""
@@ -335,6 +347,7 @@ def test_run_files_get_the_users_umask(tmp_path, umask):
         assert stat.S_IMODE((run_dir / name).stat().st_mode) == 0o666 & ~umask, name
 
 
+@pytest.mark.slow
 def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts(tmp_path):
     from quietpaw.learn.config import ProbeConfig
 
@@ -367,6 +380,7 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
         best["score"], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_resume_continues_the_probe_history_from_the_checkpoint(trained, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(trained[0], run_dir)

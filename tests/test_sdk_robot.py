@@ -52,6 +52,7 @@ def walking(report, rows, after_s):
     return trace[(trace[:, 0] > first + policy_from + after_s) & (trace[:, 3] > 0)]  # until damping
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("epsilon", ["1", "0"])
 def test_the_shipped_policy_walks_on_an_sdk_robot_side(tmp_path, epsilon):
     rc, out, report, rows = drive(tmp_path, f"walk{epsilon}", deploy_options=["--vx", "0.6", "--epsilon", epsilon,
@@ -66,6 +67,7 @@ def test_the_shipped_policy_walks_on_an_sdk_robot_side(tmp_path, epsilon):
     assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
 
 
+@pytest.mark.slow
 def test_stale_state_from_an_sdk_robot_side_goes_to_damping(tmp_path):
     rc, out, report, rows = drive(tmp_path, "stale", robot_options=["--stop-state-after", "4"],
                                   deploy_options=["--duration", "20"])
@@ -73,6 +75,7 @@ def test_stale_state_from_an_sdk_robot_side_goes_to_damping(tmp_path):
     assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
 
 
+@pytest.mark.slow
 def test_a_run_of_corrupt_states_faults(tmp_path):
     rc, out, report, rows = drive(tmp_path, "crc", robot_options=["--bad-crc-after", "4"],
                                   deploy_options=["--duration", "20"])

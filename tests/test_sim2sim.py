@@ -28,6 +28,7 @@ def test_parse_schedule_accepts_increasing_events_and_names_bad_ones():
             parse_schedule(text, "--epsilon-schedule")
 
 
+@pytest.mark.slow
 def test_actuators_are_torque_motors_with_the_motor_limits(standing_policy):
     sim = Sim2Sim(load_exported(standing_policy), Sim2SimConfig(duration_s=1.0, settle_s=0.5))
     m = sim.model
@@ -38,6 +39,7 @@ def test_actuators_are_torque_motors_with_the_motor_limits(standing_policy):
     np.testing.assert_allclose(m.actuator_ctrlrange[sim.act, 1], limits)
 
 
+@pytest.mark.slow
 def test_full_model_stands_on_pd_torques_and_logs_forces_cost_and_schedule(standing_policy, tmp_path):
     cfg = Sim2SimConfig(duration_s=3.0, settle_s=1.5, vx=1.0, epsilon_schedule=parse_schedule("0:1.0,2:0.0"))
     result = run_sim2sim(load_exported(standing_policy), cfg)
@@ -60,6 +62,7 @@ def test_full_model_stands_on_pd_torques_and_logs_forces_cost_and_schedule(stand
     assert eps[2.0] == 1.0 and eps[2.02] == 0.0 and eps[3.0] == 0.0
 
 
+@pytest.mark.slow
 def test_transfer_table_covers_both_models_and_three_epsilons(standing_policy):
     rows = transfer_table(load_exported(standing_policy), duration_s=1.0, settle_s=0.5)
     assert [(r["model"].split(",")[0], r["epsilon"]) for r in rows] == [
@@ -67,6 +70,7 @@ def test_transfer_table_covers_both_models_and_three_epsilons(standing_policy):
     assert all(0 <= r["cost"] < 1 and math.isfinite(r["db_a"]) and not r["fell"] for r in rows)
 
 
+@pytest.mark.slow
 def test_bad_inputs_are_refused_before_simulating(standing_policy):
     policy = load_exported(standing_policy)
     with pytest.raises(ContractError, match=r"epsilon = 1.5: expected a number in the policy's range \[0.0, 1.0\]"):
@@ -77,6 +81,7 @@ def test_bad_inputs_are_refused_before_simulating(standing_policy):
         Sim2Sim(policy, Sim2SimConfig(physics_dt=0.003))
 
 
+@pytest.mark.slow
 def test_cli_sim2sim_writes_the_csv(standing_policy, tmp_path, capsys):
     out = tmp_path / "run.csv"
     args = ["sim2sim", str(standing_policy), "--duration", "1", "--settle", "0.5", "--vx", "0.5", "--csv", str(out)]
@@ -86,6 +91,7 @@ def test_cli_sim2sim_writes_the_csv(standing_policy, tmp_path, capsys):
     assert "epsilon = 2.0" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_governor_on_a_silent_robot_opens_epsilon_and_logs_the_level(standing_policy, tmp_path, capsys):
     from quietpaw.deploy.governor import GovernorConfig
 
@@ -119,6 +125,7 @@ def test_calibrate_surface_names_a_bad_measure_time_before_any_run(tmp_path, cap
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (TRAINED / "policy.onnx").is_file(),
                     reason=f"no trained exported policy at {TRAINED} (set QUIETPAW_TRAINED_POLICY)")
 def test_calibrate_surface_then_govern_a_trained_policy(tmp_path, capsys):
@@ -147,6 +154,7 @@ def test_calibrate_surface_then_govern_a_trained_policy(tmp_path, capsys):
     assert not summary["fell"] and summary["vx"] < 0.9  # slowed down instead
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not (WIDE_KNOB / "policy.onnx").is_file(), reason=f"no exported policy at {WIDE_KNOB}")
 def test_governor_holds_one_target_through_a_speed_step_without_slowing_down(tmp_path):
     """A target inside both the 0.5 and the 1.5 m/s knob: epsilon falls when the speed rises, the level

@@ -111,6 +111,7 @@ def swept(tmp_path_factory):
         ray.shutdown()
 
 
+@pytest.mark.slow
 def test_a_tiny_sweep_trains_its_runs_and_reports_both_methods(swept):
     root = swept["root"]
     assert swept["code"] == 1  # rc failed
@@ -123,6 +124,7 @@ def test_a_tiny_sweep_trains_its_runs_and_reports_both_methods(swept):
     assert (root / "report" / "flat" / "pareto_flat.png").is_file()  # Fig. 3
 
 
+@pytest.mark.slow
 def test_a_failed_run_makes_the_report_partial_and_names_it(swept):
     report = (swept["root"] / "report" / "flat" / "report.md").read_text()
     header = report.split("## Table I")[0]
@@ -131,6 +133,7 @@ def test_a_failed_run_makes_the_report_partial_and_names_it(swept):
     assert re.search(r"rc-flat-s0: failed: .*config\.json", swept["out"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["conc-flat-s0", "cncp-flat-s0"])  # a killed `quietpaw train`; a killed Ray worker
 def test_a_run_killed_mid_way_is_resumed_with_each_iteration_once(swept, name):
     before = swept["killed"][name]
@@ -142,6 +145,7 @@ def test_a_run_killed_mid_way_is_resumed_with_each_iteration_once(swept, name):
     assert 1 <= start <= len(before) and rows[:start] == before[:start]
 
 
+@pytest.mark.slow
 def test_a_second_sweep_trains_nothing(swept, capsys):
     root = swept["root"]
     files = [root / n / f for n in ("cncp-flat-s0", "conc-flat-s0") for f in ("metrics.csv", "last.pt", "config.json")]
@@ -156,6 +160,7 @@ def test_a_second_sweep_trains_nothing(swept, capsys):
     assert "report flat: up to date" in out and "0 trained now" in out
 
 
+@pytest.mark.slow
 def test_status_tells_every_state(swept):
     before = swept["status_before"]  # after the kill, before the sweep
     assert before["cncp-flat-s0"][:3] == ["pending", "—", "—"]

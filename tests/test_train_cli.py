@@ -44,6 +44,7 @@ def first(tmp_path_factory):
     return run_dir
 
 
+@pytest.mark.slow
 def test_every_nested_field_is_a_flag_that_parses_its_own_value():
     cfg = make_train_config("cncp", "rough", preset="paper")
     argv = []
@@ -61,6 +62,7 @@ def test_every_nested_field_is_a_flag_that_parses_its_own_value():
     assert apply_overrides(cfg, ["--env.sim.scene", "full"]).env.sim.scene == "full"
 
 
+@pytest.mark.slow
 def test_help_lists_every_field_with_its_type_and_the_presets_value(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "160")  # no line wrapped inside what is looked for
     for argv, actor in ((["train", "--help"], "256 128 64"), (["train", "--preset", "paper", "--help"], "512 256 128")):
@@ -73,6 +75,7 @@ def test_help_lists_every_field_with_its_type_and_the_presets_value(capsys, monk
         assert f"hidden layer widths of the actor MLP (default: {actor})" in out
 
 
+@pytest.mark.slow
 def test_help_into_a_closed_pipe_ends_quietly_with_the_sigpipe_status():
     read_end, write_end = os.pipe()
     os.close(read_end)  # the reader has gone before the first line (`quietpaw train --help | head -0`)
@@ -82,6 +85,7 @@ def test_help_into_a_closed_pipe_ends_quietly_with_the_sigpipe_status():
     assert proc.returncode == 141 and proc.stderr == ""
 
 
+@pytest.mark.slow
 def test_an_override_changes_the_field_and_the_saved_config(first):
     saved = load_json(first / "config.json")
     assert saved["ppo"]["learning_rate"] == 5e-4 and saved["lagrange"]["kp"] == 0.5
@@ -90,6 +94,7 @@ def test_an_override_changes_the_field_and_the_saved_config(first):
     assert saved["ppo"]["learning_rate"] != to_dict(make_train_config("cncp"))["ppo"]["learning_rate"]
 
 
+@pytest.mark.slow
 def test_the_resolved_config_is_printed_and_no_opengl_means_no_clips_said_once(tmp_path, capsys, monkeypatch):
     import quietpaw.demo.gl
 
@@ -106,6 +111,7 @@ def test_the_resolved_config_is_printed_and_no_opengl_means_no_clips_said_once(t
     assert not list(run_dir.rglob("events.out.tfevents*")) and not (run_dir / "tensorboard").exists()  # --logger none
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum, ignored_at_start", [(signal.SIGTERM, False), (signal.SIGINT, True)])
 def test_a_signal_stops_the_run_after_checkpointing_the_iteration_in_progress(signum, ignored_at_start, tmp_path):
     run_dir = tmp_path / "stopped"
@@ -130,6 +136,7 @@ def test_a_signal_stops_the_run_after_checkpointing_the_iteration_in_progress(si
     assert 2 <= done < 1000 and load_checkpoint(run_dir / "last.pt")["iteration"] == done  # nothing done is lost
 
 
+@pytest.mark.slow
 def test_a_saved_config_reproduces_the_run(first, tmp_path):
     again = tmp_path / "again"
     assert main(["train", "--config", str(first / "config.json"), "--run-dir", str(again), "--no-progress",
@@ -139,6 +146,7 @@ def test_a_saved_config_reproduces_the_run(first, tmp_path):
     assert not list(again.rglob("events.out.tfevents*"))
 
 
+@pytest.mark.slow
 def test_resume_needs_only_the_run_directory(first, tmp_path):
     """--resume --run-dir continues the saved config; the method and the overrides come from config.json."""
     import shutil
@@ -186,6 +194,7 @@ def test_a_wrong_field_name_or_value_is_one_line_naming_it(argv, fragments, tmp_
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_tensorboard_gets_the_scalars_and_the_config(first):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -196,6 +205,7 @@ def test_tensorboard_gets_the_scalars_and_the_config(first):
     assert "config/text_summary" in events.Tags()["tensors"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(GL_REASON is not None, reason=f"cannot render offscreen here: {GL_REASON}")
 def test_a_clip_appears_at_the_requested_iteration(first):
     import imageio.v2 as imageio
