@@ -64,9 +64,9 @@ def test_the_shipped_policies_pass_the_bounds():
 
 
 def test_the_clamp_stays_inside_a_range_narrower_than_twice_the_margin():
-    limits = np.array([[-0.5, -0.45]] * 12)  # 0.05 rad wide, margin 0.05: before, np.clip sent -0.45 + ... = -0.4
+    limits = np.array([[-0.5, -0.47]] * 12)  # 0.03 rad wide, margin 0.05: np.clip(t, -0.45, -0.52) sent -0.52
     low, high = inner_limits(limits, 0.05)
-    assert (low <= high).all() and np.allclose(low, -0.475)
+    assert (low <= high).all() and np.allclose(low, -0.485)
     t = clamp_targets(np.full(12, 3.0), np.full(12, -0.47), np.zeros(12), np.full(12, 25.0), np.full(12, 0.6),
                       limits, np.full(12, 23.7), SafetyConfig())
     assert (t >= limits[:, 0]).all() and (t <= limits[:, 1]).all()
