@@ -97,6 +97,7 @@ def test_stance_load_up_to_the_static_share_is_free_and_the_excess_is_squared():
     assert e[2, 0] * (CFG.force_time_s / DT) == pytest.approx(CFG.l2 * 1.0)
 
 
+@pytest.mark.slow
 def test_standing_go2_costs_nothing_and_its_microphone_reads_the_background():
     cfg = EnvConfig().evaluation()
     env = Go2Env(cfg, 2, seed=0, num_threads=1)
@@ -135,6 +136,7 @@ def test_a_drop_rises_20_db_per_decade_of_impact_speed_in_the_cost_and_the_micro
     assert np.polyfit(per_decade, mic_db, 1)[0] == pytest.approx(20.0, abs=2.0)
 
 
+@pytest.mark.slow
 def test_a_real_go2_drop_lands_at_free_fall_speed_and_is_louder_from_higher():
     def drop(h: float) -> tuple[float, float, float]:
         cfg = EnvConfig().evaluation()

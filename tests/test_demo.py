@@ -202,6 +202,7 @@ def test_renders_frames_with_overlay(clips):
     assert np.abs(drawn[0].astype(int) - drawn[2]).mean() > 0.1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["mp4", "gif"])
 def test_write_video_round_trip(tmp_path, fmt):
     if fmt == "mp4" and video_format() != "mp4":

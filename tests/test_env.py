@@ -60,6 +60,7 @@ def drop_cost(extra_height: float) -> tuple[float, float]:
     return float(np.max(costs)), float(np.max(speeds))
 
 
+@pytest.mark.slow
 def test_higher_drop_costs_strictly_more_and_impact_speed_matches_free_fall():
     low_cost, low_speed = drop_cost(0.05)
     high_cost, high_speed = drop_cost(0.20)
@@ -162,6 +163,7 @@ def test_trot_clock_pairs_diagonal_feet():
     assert np.allclose(s.obs[:, 6], 1.0)  # vx command
 
 
+@pytest.mark.slow
 def test_rough_heightmap_matches_the_simulated_ground():
     cfg = quiet_cfg(terrain="rough")
     eng = MujocoBatchEngine(cfg.sim, 1, "rough", cfg.rough, num_threads=1)
@@ -175,6 +177,7 @@ def test_rough_heightmap_matches_the_simulated_ground():
     assert np.ptp(ground) > 0.02  # it is really rough
 
 
+@pytest.mark.slow
 def test_rough_spawns_leave_a_whole_episode_at_the_fastest_command_on_the_field():
     """Off the heightfield there is no ground: every spawn must be an episode's walk from its edge."""
     from quietpaw.sim.terrain import TerrainConfig

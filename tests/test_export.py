@@ -193,6 +193,7 @@ def test_cli_export_refuses_an_output_that_is_a_file_before_exporting(runs, tmp_
     assert target.read_text() == "not a directory\n"
 
 
+@pytest.mark.slow
 def test_the_shipped_policy_directory_exports_as_it_is(tmp_path):
     """A shipped policy folder holds policy.pt, no best.pt / last.pt: export must take it (issue 12)."""
     from pathlib import Path

@@ -92,6 +92,7 @@ def test_a_symlink_loop_is_named_not_a_traceback(tmp_path):
         check_outputs([Output("--csv", loop / "x.csv")])
 
 
+@pytest.mark.slow
 def test_export_over_another_policys_export_needs_force(tmp_path, capsys):
     out = tmp_path / "conc-flat"
     shutil.copytree(SHIPPED, out)

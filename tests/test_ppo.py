@@ -56,6 +56,7 @@ def test_the_level_gradient_gives_a_quiet_env_the_cost_push_of_a_loud_one():
     torch.testing.assert_close(scaled / scaled.mean(), torch.ones(3), atol=0.05, rtol=0)
 
 
+@pytest.mark.slow
 def test_the_trainer_scales_cost_advantages_by_its_own_smoothed_cost():
     cfg = make_train_config("cncp", num_envs=4, network=NET, torch_threads=1, physics_threads=1)
     env = Go2Env(cfg.env, cfg.num_envs, seed=3, num_threads=1)
@@ -103,6 +104,7 @@ def bandit_update(lagrange: list[float], cost_scale: list[float] | None = None) 
         return before, m.distribution(obs, eps).mean[:, 0]
 
 
+@pytest.mark.slow
 def test_update_follows_each_environments_lagrangian_advantage():
     before, after = bandit_update([0.0, 0.0])
     assert (after > before).all()  # lambda 0 everywhere: maximize the reward, a0 up in both envs
