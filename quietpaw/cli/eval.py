@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from quietpaw.cli.grid_args import add_grid_arguments
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -16,14 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--terrain", choices=("flat", "rough"),
                    help="evaluation ground (default: each run's training terrain)")
-    p.add_argument("--epsilons", type=float, nargs="*", metavar="EPS",
-                   help="constraint levels in [0, 1] for conditioned runs (default: 0 0.1 0.2 0.3 0.4 0.6 0.8 1)")
-    p.add_argument("--speeds", type=float, nargs="*", metavar="VX",
-                   help="target forward speeds, m/s (default: 0.5 0.75 ... 2.25)")
-    p.add_argument("--episodes", type=int, default=4, metavar="K", help="episodes per cell (default: 4)")
-    p.add_argument("--duration", type=float, metavar="S", help="episode length, s (default: the run's, 20 s)")
-    p.add_argument("--settle", type=float, default=2.0, metavar="S",
-                   help="tracking error is averaged after this time into the episode, s (default: 2)")
+    add_grid_arguments(p)
     p.add_argument("--checkpoint", choices=("best", "last"), default="last",
                    help="which checkpoint of each run (default: last)")
     p.add_argument("--no-audio", action="store_true", help="skip the simulated microphone's dB(A)")

@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from quietpaw.cli.grid_args import add_grid_arguments
 from quietpaw.learn.loggers import LOGGERS
 from quietpaw.learn.methods import METHODS
 
@@ -57,14 +58,7 @@ def register(subparsers) -> None:
                                                                  "a GPU")
     train.add_argument("--logger", choices=LOGGERS, default="tensorboard", help="(default: tensorboard)")
     evaluation = paper.add_argument_group("evaluation (default: the protocol, as quietpaw eval)")
-    evaluation.add_argument("--epsilons", type=float, nargs="+", metavar="EPS",
-                            help="the grid, and Oracle SafeRL's training levels (default: 0 0.1 0.2 0.3 0.4 0.6 0.8 1)")
-    evaluation.add_argument("--speeds", type=float, nargs="+", metavar="VX",
-                            help="target speeds, m/s (default: 0.5 0.75 ... 2.25)")
-    evaluation.add_argument("--eval-episodes", type=int, default=4, metavar="K", help="per cell (default: 4)")
-    evaluation.add_argument("--eval-duration", type=float, metavar="S", help="episode length, s (default: the run's)")
-    evaluation.add_argument("--eval-settle", type=float, default=2.0, metavar="S",
-                            help="tracking error is averaged after this time, s (default: 2)")
+    add_grid_arguments(evaluation, prefix="eval-", nargs="+", epsilons_also=", and Oracle SafeRL's training levels")
     paper.set_defaults(func=run_paper, overrides=[],
                        own_flags=tuple(s for a in paper._actions for s in a.option_strings))
 
