@@ -295,7 +295,7 @@ ROUND3: list[tuple[str, list[str], str]] = [
     ("deploy", ["pol-torque1", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
     ("deploy", ["pol-narrow", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
     ("deploy", ["pol-vx5", *DEPLOY_NO_ROBOT], "refuse-before-dds"),
-    ("deploy", ["exported", *DEPLOY_NO_ROBOT], "refuse-before-dds"),  # one iteration of training: it falls
+    ("deploy", ["exported", *DEPLOY_NO_ROBOT], "refuse"),  # one iteration of training: it stands, passes
     ("deploy", ["pol-cncp", *DEPLOY_NO_ROBOT], "refuse"),  # the shipped policy passes; no robot answers
     # -- nothing waits forever -----------------------------------------------------------------------
     ("sim2sim", ["exported", "--duration", "1e9", "--settle", "0"], "refuse"),

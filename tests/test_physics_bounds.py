@@ -49,3 +49,8 @@ def test_deploy_refuses_an_endless_background_before_anything_moves(standing_pol
         w.writeframes(np.zeros(4410, dtype="<i2").tobytes())
     refused(capsys, ["deploy", str(standing_policy), "--interface", "lo", "--no-keyboard", "--mic", str(mic),
                      "--gain-db", "0", "--background", "1e9"], "background = 1e+09 s", "at most 60 s")
+
+
+def test_an_endless_evaluation_is_refused_before_allocating(tmp_path, capsys):
+    refused(capsys, ["eval", str(tmp_path / "run"), "--out", str(tmp_path / "ev"), "--duration", "1e9"],
+            "duration_s = 1000000000.0: expected at most 600 s")

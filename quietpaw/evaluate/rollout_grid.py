@@ -96,6 +96,8 @@ class GridConfig:
             raise ConfigError(f"episodes = {self.episodes!r}: expected a positive integer")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"duration_s = {self.duration_s!r}: expected a positive number of seconds")
+        if self.duration_s is not None and self.duration_s > 600:  # the episodes' bound (EnvConfig), before allocating
+            raise ConfigError(f"duration_s = {self.duration_s!r}: expected at most 600 s per episode")
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ConfigError(f"settle_s = {self.settle_s!r}: expected a number of seconds >= 0")
         if self.checkpoint not in RUN_CHECKPOINTS:
