@@ -14,7 +14,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Roll every RUN out on the (epsilon, vx) grid with deterministic actions and no domain "
                     "randomization, and write DIR/eval.csv (one row per run, epsilon and vx) and DIR/summary.json. "
                     "Unconditioned runs are evaluated at their own epsilon (saferl) or at none (morl, ppo).")
-    p.add_argument("runs", nargs="+", metavar="RUN", help="training run directory (holds last.pt / best.pt) or a shipped policy directory (policy.pt)")
+    p.add_argument("runs", nargs="+", metavar="RUN",
+                   help="training run directory (holds last.pt / best.pt) or a shipped policy directory (policy.pt)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--terrain", choices=("flat", "rough"),
                    help="evaluation ground (default: each run's training terrain)")

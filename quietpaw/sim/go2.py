@@ -223,7 +223,7 @@ class ModelIndex:
         return self.joint_qpos[order], self.joint_qvel[order], self.actuator[order]
 
     @staticmethod
-    def of(model: mujoco.MjModel) -> "ModelIndex":
+    def of(model: mujoco.MjModel) -> ModelIndex:
         def sensor_adr(name: str, dim: int) -> np.ndarray:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
             if sid < 0:
