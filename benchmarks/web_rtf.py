@@ -1,6 +1,7 @@
-"""Real-time factor of the browser viewer (`quietpaw play --web`, docs/viewer.md) on the shipped policy: the
-simulated seconds its loop advances per wall-clock second, with no page open and with the page open in a
-headless Chromium on the same machine (software WebGL: the worst case, a remote user's browser renders on
+"""Real-time factor of the browser viewer (`quietpaw play --web`) on the shipped policy (docs/viewer.md).
+
+The simulated seconds its loop advances per wall-clock second, with no page open and with the page open in
+a headless Chromium on the same machine (software WebGL: the worst case; a remote user's browser renders on
 their own machine).
 
     python benchmarks/web_rtf.py [--seconds 60] [--browser] [--fps 25]

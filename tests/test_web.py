@@ -331,11 +331,14 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_the_server_cleanly():
+def test_a_second_viewer_on_its_port_is_refused_and_ctrl_c_stops_the_first(capsys):
     port = free_port()
     viewer = await_serving(spawn_viewer(port), port)
     try:
         assert in_use(port)
+        assert main(["play", str(POLICY), "--web", "--port", str(port)]) == 2
+        assert capsys.readouterr().err == f"quietpaw play: error: --port {port}: already in use on 127.0.0.1 " \
+                                          "(another viewer?); stop it or choose another --port\n"
         stop_viewer(viewer, signal.SIGINT, port)
     finally:
         if viewer.poll() is None:

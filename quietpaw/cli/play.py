@@ -47,14 +47,15 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.audio.synth import get_surface
     from quietpaw.demo.play import PlaySession, run_viewer
     from quietpaw.demo.policies import load_play_policy
-    from quietpaw.demo.web import WebConfig, check_address, serve
+    from quietpaw.demo.web import WebConfig, check_address, require_viser, serve
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
     get_surface(args.surface)
-    if args.web:
-        check_address(args.host, args.port)  # before the policy loads: a busy port is said at once
-        WebConfig(host=args.host, port=args.port, frame_hz=args.fps)
+    if args.web:  # all said before the policy loads: a busy port at once
+        check_address(args.host, args.port)
+        web = WebConfig(host=args.host, port=args.port, frame_hz=args.fps)
+        require_viser()
     torch.set_num_threads(args.torch_threads)
     policy = load_play_policy(args.policy)
     print(f"playing {policy.description}", flush=True)
@@ -66,8 +67,7 @@ def run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # Ctrl-C, a kill, a closed SSH: stop the server
         signal.signal(sig, lambda signum, frame: stop.set())
     try:
-        serve(session, WebConfig(host=args.host, port=args.port, frame_hz=args.fps), stop,
-              on_ready=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
+        serve(session, web, stop, on_ready=lambda url: print(f"serving {url} (Ctrl-C stops)", flush=True))
     finally:
         session.close()
     print("stopped", flush=True)

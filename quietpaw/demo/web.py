@@ -46,7 +46,7 @@ class WebConfig:
     frame_hz: float = 25.0  # robot poses sent per second (--fps)
     meter_hz: float = 5.0  # meter and plot refreshes per second
     plot_s: float = 20.0  # history shown in the plot, s
-    mesh_cell_m: float = 0.008  # the robot's meshes are simplified to this grid (400k triangles -> ~30k), m
+    mesh_cell_m: float = 0.008  # the robot's meshes are simplified to this grid (398k triangles -> 34k), m
 
     def __post_init__(self) -> None:
         for name in ("frame_hz", "meter_hz", "plot_s", "mesh_cell_m"):
@@ -54,6 +54,18 @@ class WebConfig:
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{'--fps' if name == 'frame_hz' else 'WebConfig.' + name} = {value!r}: expected a "
                                   "positive number")
+
+
+def require_viser() -> None:
+    """ConfigError, in one line, where the page's library is not installed."""
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        raise ConfigError("--web needs the viser package: pip install -e '.[web]'") from None
+
+
+def busy(host: str, port: int) -> OSError:
+    return OSError(f"--port {port}: already in use on {host} (another viewer?); stop it or choose another --port")
 
 
 def check_address(host: str, port: int) -> None:
@@ -75,8 +87,7 @@ def check_address(host: str, port: int) -> None:
                 probe.bind(address)
             except OSError as exc:
                 if exc.errno == errno.EADDRINUSE:
-                    raise OSError(f"--port {port}: already in use on {host} (another viewer?); stop it or "
-                                  "choose another --port") from None
+                    raise busy(host, port) from None
                 if exc.errno == errno.EADDRNOTAVAIL:
                     raise ValueError(f"--host {host}: not an address of this machine; {hint}") from None
                 if exc.errno == errno.EACCES:
@@ -155,9 +166,9 @@ def meter_html(session: PlaySession, rtf: float | None) -> str:
             f'<div style="font-size:26px;font-weight:600">{shown}</div>'
             f'<div style="height:8px;background:#ddd;border-radius:4px"><div style="height:8px;width:'
             f'{100 * fill:.0f}%;background:#e67e22;border-radius:4px"></div></div>'
-            f'<div style="font-size:12px;margin-top:4px">simulated microphone on the trunk, last '
-            f'{COST_WINDOW_S:g} s, '
-            f'{session.surface} floor<br>&#265; ({COST_WINDOW_S:g} s) {session.recent_cost:.3f} &middot; '
+            f'<div style="font-size:12px;margin-top:4px">simulated microphone on the trunk, '
+            f'last {COST_WINDOW_S:g} s, {session.surface} floor<br>'
+            f'&#265; ({COST_WINDOW_S:g} s) {session.recent_cost:.3f} &middot; '
             f'speed {speed:.2f} m/s &middot; t {session.time_s:.1f} s &middot; falls {session.falls}</div>'
             f'<div style="font-size:12px;color:{colour}">{pace}</div></div>')
 
@@ -166,8 +177,6 @@ class WebPage:
     """The page of one session on a running viser server: scene, controls, meter and plot."""
 
     def __init__(self, server, session: PlaySession, cfg: WebConfig) -> None:
-        import viser.uplot  # noqa: F401  (the plot's option types)
-
         self.server, self.session, self.cfg = server, session, cfg
         model = session.model()
         self.model, self.data = model, mujoco.MjData(model)
@@ -246,6 +255,8 @@ class WebPage:
     def refresh(self, wall_s: float) -> None:
         """Meter, plot, pause label and floor colour; `wall_s` (perf_counter) times the real-time factor."""
         session = self.session
+        if session.paused:  # a pause is no slowness
+            self._pace.clear()
         self._pace.append((wall_s, session.clock_s))
         while wall_s - self._pace[0][0] > 2.0:
             self._pace.popleft()
@@ -290,8 +301,11 @@ def serve(session: PlaySession, cfg: WebConfig, stop: threading.Event, on_ready=
         server = viser.ViserServer(host=cfg.host, port=cfg.port, label="QuietPaw", verbose=False)
     try:
         if server.get_port() != cfg.port:  # taken since the check: viser moved on to the next free port
-            raise OSError(f"--port {cfg.port}: already in use on {cfg.host} (another viewer?); stop it or "
-                          "choose another --port")
+            raise busy(cfg.host, cfg.port)
+        # No public share link: the page stays where --host put it (viser's tunnel would reach out to its
+        # relay server, and publish a viewer bound to 127.0.0.1).
+        server.gui.configure_theme(show_share_button=False)
+        server.request_share_url = lambda *args, **kwargs: None
         page = WebPage(server, session, cfg)
         host = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
         on_ready(f"http://{host}:{cfg.port}")
