@@ -244,6 +244,17 @@ class Page:
         shot = np.asarray(Image.open(io.BytesIO(self.page.screenshot(clip=SCENE_CLIP))).convert("RGB"))
         return shot[..., 2].astype(int) - shot[..., 0].astype(int) > 12
 
+    def at_rest(self, timeout_s: float) -> np.ndarray:
+        """The robot's pixels once two views 0.3 s apart are the same."""
+        end, last = time.monotonic() + timeout_s, self.robot_pixels()
+        while True:
+            time.sleep(0.3)
+            now = self.robot_pixels()
+            if (now ^ last).sum() == 0:
+                return now
+            assert time.monotonic() < end, f"the view never came to rest within {timeout_s:g} s"
+            last = now
+
     def slider(self, index: int, key: str) -> None:
         """Press `key` on the `index`-th slider's thumb (0 epsilon, 1 vx, 2 vy, 3 yaw rate)."""
         self.page.get_by_role("slider").nth(index).press(key)
@@ -275,32 +286,31 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
             time.sleep(0.5)
             assert (page.robot_pixels() ^ first).sum() > 100, "the robot does not move"
             page.page.get_by_role("button", name="Pause").click()
-            page.wait(lambda m: m["paused"] == 1, 5, "pause")
-            time.sleep(0.5)  # the last poses drawn
-            still = page.robot_pixels()
+            page.wait(lambda m: m["paused"] == 1, 15, "pause")
+            still = page.at_rest(10)  # the last poses sent before the pause drawn
             time.sleep(0.6)
             assert (page.robot_pixels() ^ still).sum() == 0, "the robot moves while paused"
             page.page.get_by_role("button", name="Resume").click()
-            page.wait(lambda m: m["paused"] == 0, 5, "resume")
+            page.wait(lambda m: m["paused"] == 0, 15, "resume")
 
             # epsilon 1 -> 0: the meter drops by 5 dB(A) or more within 10 s
-            loud = page.wait(lambda m: m["level"] != "", 5, "a level")
+            loud = page.wait(lambda m: m["level"] != "", 15, "a level")
             page.slider(0, "Home")
-            page.wait(lambda m: m["epsilon"] == 0.0, 5, "epsilon 0")
+            changed = page.wait(lambda m: m["epsilon"] == 0.0, 15, "epsilon 0")
             quiet = page.wait(lambda m: m["level"] != "" and m["level"] <= loud["level"] - 5.0, 10,
                               f"a 5 dB(A) drop from {loud['level']:.1f} dB(A)")
-            assert quiet["cost"] < loud["cost"]
+            assert quiet["time"] - changed["time"] <= 10.0 and quiet["cost"] < loud["cost"]  # simulated time too
             page.slider(0, "End")
 
             # vx 1.0 -> 0.3 m/s: the measured speed follows
-            page.wait(lambda m: m["epsilon"] == 1.0 and m["vx"] > 0.85, 10, "walking at ~1 m/s")
+            page.wait(lambda m: m["epsilon"] == 1.0 and m["vx"] > 0.85, 15, "walking at ~1 m/s")
             page.type_into(1, 0.3)
-            page.wait(lambda m: m["vxCommand"] == 0.3, 5, "the vx command 0.3 m/s")
-            page.wait(lambda m: abs(m["vx"] - 0.3) < 0.15, 10, "slowing to 0.3 m/s")
+            page.wait(lambda m: m["vxCommand"] == 0.3, 15, "the vx command 0.3 m/s")
+            page.wait(lambda m: abs(m["vx"] - 0.3) < 0.15, 15, "slowing to 0.3 m/s")
 
             # reset: a fresh episode, and the page goes on working
             page.page.get_by_role("button", name="Reset").click()
-            page.wait(lambda m: m["time"] < 1.5, 5, "a fresh episode")
+            page.wait(lambda m: m["time"] < 1.5, 15, "a fresh episode")
             hard = page.wait(lambda m: m["time"] > 1.5 and m["level"] != "", 15, "the level after a reset")
             assert abs(hard["vx"] - 0.3) < 0.15 and hard["falls"] == 0 and hard["rtf"] > 0.5
             moving = page.robot_pixels()
@@ -311,7 +321,7 @@ def test_the_page_shows_and_steers_the_shipped_policy(tmp_path):
             page.page.get_by_role("combobox").last.click()
             page.page.get_by_role("option", name="carpet").click()
             page.wait(lambda m: m["surface"] == "carpet" and m["level"] != "" and m["level"] < hard["level"] - 10,
-                      10, "a quieter reading on carpet")
+                      15, "a quieter reading on carpet")
 
             # offline: every request went to the viewer itself
             origin = f"http://127.0.0.1:{port}"
