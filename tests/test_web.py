@@ -34,7 +34,7 @@ def browser_missing() -> str | None:
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
-        return "Playwright is not installed (pip install -e '.[web]')"
+        return "Playwright is not installed (pip install -e '.[test]')"
     if CHROMIUM is None:
         return "no Chromium on this machine (Debian: apt-get install chromium)"
     return None
