@@ -34,6 +34,7 @@ from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
 QUIETPAW = str(Path(sys.executable).with_name("quietpaw"))
 SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
 RO = "RO"  # how the table names the read-only folder
+CASE_TIMEOUT_S = 300  # a case still running then is "timeout" (--case-timeout)
 DEPLOY = ["--interface", "lo", "--domain-id", "201", "--no-keyboard", "--duration", "1"]
 S2S = ["--duration", "0.5", "--settle", "0"]
 
@@ -470,7 +471,7 @@ def run_case(work: Path, command: str, args: list[str], readonly: str, env: dict
     t0 = time.monotonic()
     try:
         done = subprocess.run([QUIETPAW, command, *args], cwd=work, env=env, capture_output=True, text=True,
-                              timeout=300)
+                              timeout=CASE_TIMEOUT_S)
         rc, out, err = done.returncode, done.stdout, done.stderr
     except subprocess.TimeoutExpired as exc:
         rc, out, err = "timeout", exc.stdout or "", exc.stderr or ""
@@ -499,12 +500,16 @@ def verdict(row: dict, expect: str) -> str:
 
 
 def main() -> int:
+    global CASE_TIMEOUT_S
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--readonly", help="an empty folder on a read-only file system (default: a 0555 folder)")
     p.add_argument("--only", help="run only the cases whose command contains this")
     p.add_argument("--json", metavar="PATH", help="also write the rows as JSON")
     p.add_argument("--round3", action="store_true", help="only the third round's cases (ROUND3)")
+    p.add_argument("--case-timeout", type=float, default=CASE_TIMEOUT_S, metavar="S",
+                   help=f"seconds a case may run before it is stopped as 'timeout' (default: {CASE_TIMEOUT_S})")
     args = p.parse_args()
+    CASE_TIMEOUT_S = args.case_timeout
     work = Path(tempfile.mkdtemp(prefix="quietpaw-bad-input-"))
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     readonly = args.readonly

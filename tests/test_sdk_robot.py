@@ -84,22 +84,35 @@ def test_a_run_of_corrupt_states_faults(tmp_path):
 
 
 def test_our_low_state_crc_is_the_sdks():
+    """Every field of LowState_ set at random, the same on the SDK's type and ours: the CRCs agree (a field
+    out of place in our C layout changes ours)."""
     from unitree_sdk2py.idl.default import unitree_go_msg_dds__LowState_
     from unitree_sdk2py.utils.crc import CRC
 
     rng = np.random.default_rng(0)
+    u8 = lambda n=None: rng.integers(0, 128, n).tolist() if n else int(rng.integers(0, 128))  # noqa: E731
+    f32 = lambda n=None: [float(v) for v in rng.normal(size=n).astype(np.float32)] if n else float(np.float32(rng.normal()))  # noqa: E731,E501
     for _ in range(20):
+        values = {"head": u8(2), "level_flag": u8(), "frame_reserve": u8(), "sn": [1, 2], "version": [3, 4],
+                  "bandwidth": 7, "tick": int(rng.integers(0, 2 ** 32)), "wireless_remote": u8(40), "bit_flag": u8(),
+                  "adc_reel": f32(), "temperature_ntc1": u8(), "temperature_ntc2": u8(), "power_v": f32(),
+                  "power_a": f32(), "fan_frequency": u8(4), "reserve": 9, "foot_force": [1, -2, 300, -400],
+                  "foot_force_est": [5, -6, 7, -8]}
+        imu = {"quaternion": f32(4), "gyroscope": f32(3), "accelerometer": f32(3), "rpy": f32(3), "temperature": u8()}
+        motors = [{"mode": u8(), "q": f32(), "dq": f32(), "ddq": f32(), "tau_est": f32(), "q_raw": f32(),
+                   "dq_raw": f32(), "ddq_raw": f32(), "temperature": u8(), "lost": 11, "reserve": [12, 13]}
+                  for _ in range(20)]
+        bms = {"version_high": u8(), "version_low": u8(), "status": u8(), "soc": u8(), "current": -5, "cycle": 6,
+               "bq_ntc": u8(2), "mcu_ntc": u8(2), "cell_vol": u8(15)}
         theirs, ours = unitree_go_msg_dds__LowState_(), msgs.LowState_()
-        tick = int(rng.integers(0, 2 ** 32))
         for s in (theirs, ours):
-            s.tick, s.head, s.level_flag = tick, [0xFE, 0xEF], 0xFF
-        q = rng.normal(size=20).astype(np.float32)
-        quat = rng.normal(size=4).astype(np.float32)
-        remote = rng.integers(0, 256, 40).tolist()
-        for s in (theirs, ours):
-            s.imu_state.quaternion = [float(v) for v in quat]
-            for i in range(20):
-                s.motor_state[i].q = float(q[i])
-            s.wireless_remote = remote
-            s.foot_force = [1, -2, 300, -400]
+            for k, v in values.items():
+                setattr(s, k, v)
+            for k, v in imu.items():
+                setattr(s.imu_state, k, v)
+            for k, v in bms.items():
+                setattr(s.bms_state, k, v)
+            for m, fields in zip(s.motor_state, motors):
+                for k, v in fields.items():
+                    setattr(m, k, v)
         assert msgs.low_state_crc(ours) == CRC().Crc(theirs)
