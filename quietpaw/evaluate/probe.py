@@ -88,7 +88,7 @@ def probe(policy: LoadedPolicy, cfg: ProbeConfig = ProbeConfig(), physics_thread
     if not conditioned:
         out["probe_score"] = tracking_mean + violation_mean + falls if math.isfinite(tracking_mean) else math.inf
         return out
-    ends = (min(cfg.epsilons), max(cfg.epsilons))
+    ends = tuple(sorted({min(cfg.epsilons), max(cfg.epsilons)}))  # one epsilon: a knob of width 0
     cone = _cells(policy, cfg, physics_threads, ends, (cfg.knob_speed,), "elliptic", audio=True)
     knob_mjx, knob_cone = _width(cells, cfg.knob_speed), _width(cone, cfg.knob_speed)
     knob = min(knob_mjx, knob_cone + cfg.cone_allowance_db)
