@@ -17,7 +17,7 @@ import pytest
 import torch
 from torch import nn
 
-from quietpaw.deploy.contract import ContractError, PolicyOutputError, go2_joint_limits, load_exported
+from quietpaw.deploy.contract import ContractError, PolicyOutputError, load_exported
 from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 
 
@@ -345,12 +345,12 @@ def test_controller_refuses_motor_values_the_go2_cannot_take(standing_policy):
 
 
 def test_go2_bounds_are_the_robot_models():
-    """GO2_JOINT_LIMITS are the full Menagerie model's joint ranges (the robot's URDF), and the training
+    """go2.JOINT_LIMITS are the full Menagerie model's joint ranges (the robot's URDF), and the training
     model is no stricter except where the export narrows it."""
     from quietpaw.sim import go2
 
     full, mjx = go2.load_spec("full"), go2.load_spec("mjx")
-    robot = go2_joint_limits()
+    robot = go2.joint_limits()
     np.testing.assert_allclose(robot, [full.joint(n).range for n in go2.JOINT_NAMES])
     wider = [n for i, n in enumerate(go2.JOINT_NAMES) if mjx.joint(n).range[0] < robot[i, 0]]
     assert wider == ["RL_thigh_joint", "RR_thigh_joint"]  # what the export must narrow

@@ -12,7 +12,7 @@ import torch
 
 from quietpaw.cli import main
 from quietpaw.deploy import export as export_mod
-from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured, go2_joint_limits,
+from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured,
                                      load_exported, projected_gravity)
 from quietpaw.deploy.export import export_policy, export_run, random_observations
 from quietpaw.learn.config import NetworkConfig, make_train_config
@@ -178,7 +178,7 @@ def test_export_never_writes_joint_limits_wider_than_the_robots(runs, tmp_path):
     """scene_mjx lets the rear thighs reach -1.5708 rad; the Go2 (and the full model) stops at -0.5236."""
     export_run(runs["ppo"], tmp_path)
     limits = np.array(json.loads((tmp_path / "policy.json").read_text())["joint_limits"])
-    robot = go2_joint_limits()
+    robot = go2.joint_limits()
     assert (limits[:, 0] >= robot[:, 0]).all() and (limits[:, 1] <= robot[:, 1]).all()
     assert limits[go2.JOINT_NAMES.index("RL_thigh_joint")].tolist() == [-0.5236, 3.4907]
 

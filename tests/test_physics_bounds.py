@@ -7,6 +7,9 @@ import numpy as np
 import pytest
 
 from quietpaw.cli import main
+from quietpaw.config import ConfigError
+from quietpaw.sim import go2
+from quietpaw.task.config import EnvConfig
 
 
 TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "--torch-threads", "1",
@@ -25,11 +28,27 @@ def refused(capsys, argv, *fragments) -> None:
     (["--env.sim.kp", "1e9"], "kp = 1e+09 N m/rad"), (["--env.sim.kp", "1e-300"], "kp = 1e-300"),
     (["--env.sim.kd", "50"], "kd = 50"), (["--env.init-height", "-1"], "init_height = -1.0 m"),
     (["--env.max-tilt", "1e9"], "max_tilt = 1000000000.0 rad"), (["--env.episode-length-s", "1e9"], "episode_length_s"),
+    (["--env.action-scale", "0.5"], "action_scale of FL_calf_joint = 0.5 rad: expected a scale in (0, 0.471] rad"),
+    (["--env.hip-scale", "0"], "action_scale of FL_hip_joint = 0 rad"),
+    (["--env.action-scale", "nan"], "action_scale of FL_hip_joint = nan rad"),
 ])
 def test_training_refuses_nonsense_physics(tmp_path, capsys, override, named):
     run_dir = tmp_path / "run"
     refused(capsys, [*TRAIN, "--run-dir", str(run_dir), *override], named, "expected")
     assert not run_dir.exists()
+
+
+def test_training_holds_the_action_scale_to_the_deploy_bound():
+    """The largest action scale a policy.json may carry (a quarter of the calf's 1.885 rad range: 0.471 rad) is
+    the largest training takes, and a larger one is refused with the deploy's own words."""
+    calf = go2.joint_limits()[go2.JOINT_NAMES.index("FL_calf_joint")]
+    largest = (calf[1] - calf[0]) / go2.ACTION_REACH
+    assert go2.action_scale_fault(EnvConfig(action_scale=largest).joint_action_scale) is None
+    too_large = np.full(12, 0.125)
+    too_large[2::3] = largest * 1.01
+    with pytest.raises(ConfigError) as refusal:
+        EnvConfig(action_scale=largest * 1.01, hip_scale=0.125 / (largest * 1.01))
+    assert str(go2.action_scale_fault(too_large)) in str(refusal.value)
 
 
 @pytest.mark.slow

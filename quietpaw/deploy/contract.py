@@ -33,10 +33,8 @@ ONNX_FILE, JSON_FILE = "policy.onnx", "policy.json"
 GO2_JOINTS = go2.JOINT_NAMES  # action order of every QuietPaw policy (FL, FR, RL, RR; hip, thigh, calf)
 
 # What the Go2 itself allows; policy.json may be stricter, never wider (SPEC Sec. 5, "joint and torque
-# limits"). Joint limits (rad): the robot's URDF as carried by the full Menagerie model (scene.xml);
-# the rear thighs reach -0.5236 forward, not the -1.5708 of scene_mjx (tests check both against the model).
-GO2_JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), "rear_thigh": (-0.5236, 4.5379),
-                    "calf": (-2.7227, -0.83776)}
+# limits"): the joint limits and the action-scale bound are the robot's own (`go2.JOINT_LIMITS`,
+# `go2.action_scale_fault`), which training holds to as well.
 # Physical bounds on the gains and period a deploy may send (docs/deployment.md, "Bounds"). The paper's
 # hardware gains are Kp 25 / Kd 0.6; Unitree's own Go2 standing example (unitree_mujoco
 # example/python/stand_go2.py) uses Kp 50 / Kd 3.5. Kp 100 already saturates the 23.7 N m hip motor
@@ -51,10 +49,6 @@ KD_MAX = go2.KD_RANGE[1]  # N m s / rad
 KP_MIN = go2.KP_RANGE[0]  # N m / rad
 KD_MIN = go2.KD_RANGE[0]  # N m s / rad
 TORQUE_MIN_FRACTION = 0.25
-# One unit of action moves a joint at most a quarter of its range (the trained scale is 0.25 rad, 0.125 on
-# the hips: an eighth of the calf's 1.89 rad range and of the hip's 2.09); 8x the trained scale makes the
-# simulated Go2 fall 0.5 s after the policy takes over.
-ACTION_REACH = 4.0
 # 200 Hz to 20 Hz: the robot publishes its state at 500 Hz (one fresh state per tick needs >= 2 ms,
 # a tick's inference and DDS round trip fit in 5 ms); below 20 Hz a 3 Hz trot gets fewer than four
 # decisions per stance.
@@ -247,19 +241,11 @@ def _non_finite(value, path: str = ""):
             yield from _non_finite(item, f"{path}[{i}]")
 
 
-def go2_joint_limits() -> np.ndarray:
-    """(12, 2) the Go2's joint limits (rad) in action order, from GO2_JOINT_LIMITS."""
-    def part(name: str) -> str:
-        leg, joint = name.split("_")[:2]
-        return f"{'front' if leg[0] == 'F' else 'rear'}_thigh" if joint == "thigh" else joint
-    return np.array([GO2_JOINT_LIMITS[part(n)] for n in GO2_JOINTS])
-
-
 def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
     """ContractError unless every motor-driving value of `c` is one the Go2 can take: joint and torque
     limits within the robot's, the default pose inside them, every number finite, KP_MIN <= kp <= KP_MAX,
     KD_MIN <= kd <= KD_MAX, torque limits at least TORQUE_MIN_FRACTION of the motor's, action scales
-    within a 1/ACTION_REACH of the joint's range, control_dt in CONTROL_DT_RANGE, every command default in
+    within a 1/go2.ACTION_REACH of the joint's range, control_dt in CONTROL_DT_RANGE, every command default in
     its training range (`COMMAND_RANGES`) and the gait clock at the gait frequency commanded. Called on
     every load and again by the Go2 bridge before DDS opens (SPEC Sec. 5, "safety first")."""
     if tuple(c.joint_names) != GO2_JOINTS:  # every array of the file and the graph's outputs are in this order
@@ -272,7 +258,7 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
         value = np.asarray(value, dtype=np.float64)
         if not np.isfinite(value).all():
             raise ContractError(f"{source}: {field_name} = {value.tolist()}: expected finite numbers")
-    robot = go2_joint_limits()
+    robot = go2.joint_limits()
     torque = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in GO2_JOINTS])
     for i, name in enumerate(GO2_JOINTS):
         lo, hi = c.joint_limits[i]
@@ -294,11 +280,9 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
         if c.torque_limits[i] < TORQUE_MIN_FRACTION * torque[i]:
             raise ContractError(f"{source}: torque_limits of {name} {c.torque_limits[i]:g} N m: expected at least "
                                 f"{TORQUE_MIN_FRACTION:g} of the motor's {torque[i]:g} N m")
-        reach = (robot[i, 1] - robot[i, 0]) / ACTION_REACH
-        if not 0 < c.action_scale[i] <= reach:
-            raise ContractError(f"{source}: action_scale of {name} = {c.action_scale[i]:g} rad: expected a scale in "
-                                f"(0, {reach:.3g}] rad, a 1/{ACTION_REACH:g} of the Go2's joint range "
-                                f"[{robot[i, 0]:g}, {robot[i, 1]:g}] rad")
+    fault = go2.action_scale_fault(c.action_scale)
+    if fault:
+        raise ContractError(f"{source}: {fault}")
     for name, value in zip(c.command_names, c.command_defaults):
         lo, hi = COMMAND_RANGES.get(name, (-math.inf, math.inf))
         if not lo <= value <= hi:

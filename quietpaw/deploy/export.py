@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from quietpaw.config import atomic_write_bytes, save_json, to_dict
-from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, go2_joint_limits, load_exported,
+from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, load_exported,
                                      validate_metadata)
 from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.outputs import Output, check_outputs
@@ -99,7 +99,7 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
     offsets = gait.foot_offsets(defaults[None, PHASE], defaults[None, OFFSET], defaults[None, BOUND])[0]
     spec = go2.load_spec(env.sim.scene)
     trained = np.array([spec.joint(n).range for n in go2.JOINT_NAMES])
-    robot = go2_joint_limits()  # never wider than the robot's (scene_mjx lets the rear thighs swing further)
+    robot = go2.joint_limits()  # never wider than the robot's (scene_mjx lets the rear thighs swing further)
     limits = np.stack([np.maximum(trained[:, 0], robot[:, 0]), np.minimum(trained[:, 1], robot[:, 1])], axis=1)
     observation = [{"name": n, "size": s} for n, s in policy.obs_layout]
     if copies:

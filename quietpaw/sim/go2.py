@@ -54,6 +54,15 @@ KD_RANGE = (0.1, 5.0)
 TORQUE_LIMITS = {"hip": 23.7, "thigh": 23.7, "calf": 45.43}
 # Foot sphere centre relative to the calf body (m), as in both Menagerie models.
 FOOT_OFFSET = (-0.002, 0.0, -0.213)
+# The Go2's joint limits (rad): the robot's URDF as carried by the full Menagerie model (scene.xml); the rear
+# thighs reach -0.5236 forward, not the -1.5708 of scene_mjx (tests check both against the model).
+JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), "rear_thigh": (-0.5236, 4.5379),
+                "calf": (-2.7227, -0.83776)}
+# One unit of action moves a joint at most a quarter of its range (the trained scale is 0.25 rad, 0.125 on
+# the hips: an eighth of the calf's 1.89 rad range and of the hip's 2.09); 8x the trained scale makes the
+# simulated Go2 fall 0.5 s after the policy takes over. Training and deploy hold to the same
+# (`action_scale_fault`).
+ACTION_REACH = 4.0
 
 # Default standing pose (rad), canonical order. Measured (4 s settle, dt 0.005, Kp 25 /
 # Kd 0.6): the Menagerie `home` pose (0, 0.9, -1.8) sags to a 0.20 m trunk height; this
@@ -106,6 +115,27 @@ class SimConfig:
             raise ConfigError(f"sim: kp = {self.kp:g} N m/rad, kd = {self.kd:g} N m s/rad: expected kp in "
                               f"[{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] and kd in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] (the "
                               f"Go2 bounds a deploy holds a policy to, docs/deployment.md)")
+
+
+def joint_limits() -> np.ndarray:
+    """(12, 2) the Go2's joint limits (rad) in `JOINT_NAMES` order, from JOINT_LIMITS."""
+    def part(name: str) -> str:
+        leg, joint = name.split("_")[:2]
+        return f"{'front' if leg[0] == 'F' else 'rear'}_thigh" if joint == "thigh" else joint
+    return np.array([JOINT_LIMITS[part(n)] for n in JOINT_NAMES])
+
+
+def action_scale_fault(scale: np.ndarray) -> str | None:
+    """What is wrong with the radians per unit action `scale` (12,) in `JOINT_NAMES` order, or None: each
+    must lie in (0, a 1/ACTION_REACH of the joint's range]. Training (`EnvConfig`) and an exported
+    policy.json (`deploy.contract.check_go2_bounds`) are held to this one bound."""
+    robot = joint_limits()
+    for name, value, (lo, hi) in zip(JOINT_NAMES, np.asarray(scale, dtype=np.float64), robot):
+        reach = (hi - lo) / ACTION_REACH
+        if not 0 < value <= reach:
+            return (f"action_scale of {name} = {value:g} rad: expected a scale in (0, {reach:.3g}] rad, a "
+                    f"1/{ACTION_REACH:g} of the Go2's joint range [{lo:g}, {hi:g}] rad")
+    return None
 
 
 def load_spec(scene: str) -> mujoco.MjSpec:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quietpaw.config import ConfigError
-from quietpaw.sim.go2 import JOINT_PARTS, SimConfig
+from quietpaw.sim.go2 import JOINT_PARTS, SimConfig, action_scale_fault
 from quietpaw.sim.terrain import TerrainConfig, check_kind
 from quietpaw.task.commands import CommandConfig, CommandSampler
 from quietpaw.task.cost import CostConfig
@@ -82,8 +82,12 @@ class EnvConfig:
             raise ConfigError(f"stall_fraction = {self.stall_fraction!r}: expected a number in (0, 1]")
         if not (math.isfinite(self.stall_min_speed) and self.stall_min_speed > 0):
             raise ConfigError(f"stall_min_speed = {self.stall_min_speed!r}: expected a speed > 0 m/s")
-        if self.action_scale <= 0 or self.clip_actions <= 0:
-            raise ConfigError(f"action_scale and clip_actions must be > 0, got {self.action_scale}, {self.clip_actions}")
+        if not self.clip_actions > 0:
+            raise ConfigError(f"clip_actions = {self.clip_actions!r}: expected a bound > 0 on the actions")
+        fault = action_scale_fault(self.joint_action_scale)
+        if fault:
+            raise ConfigError(f"action_scale = {self.action_scale!r}, hip_scale = {self.hip_scale!r}: {fault}, as a "
+                              f"deploy's policy.json")
         if self.terrain == "rough" and self.spawn_span_m < 0:
             need = 2 * (self.reach_m + SPAWN_MARGIN_M)
             raise ConfigError(f"rough.size_m = {self.rough.size_m:g} m: too small for {self.episode_length_s:g} s episodes "
