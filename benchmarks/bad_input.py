@@ -247,6 +247,8 @@ ROUND3: list[tuple[str, list[str], str]] = [
      "refuse"),
     ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--probe.duration-s", "1e9", *SMALL],
      "refuse"),
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.action-scale", "0.5", *SMALL],
+     "refuse"),
     # -- messages name the thing ---------------------------------------------------------------------
     ("train", ["--config", "bad-utf8.json", "--run-dir", "t3", *SMALL], "refuse"),
     ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--seed", "9" * 30, *SMALL], "refuse"),
@@ -279,6 +281,10 @@ ROUND3: list[tuple[str, list[str], str]] = [
     ("audio", ["tone.wav", "--background", "tone2.wav", "--plot", "tone2.wav"], "refuse"),
     ("curves", ["run-ppo", "--out", "link-to-metrics.png"], "refuse"),
     ("report", ["garbage-eval", "--out", "garbage-eval"], "refuse"),
+    ("eval", ["run-cncp", "--out", "run-cncp"], "refuse"),
+    ("eval", ["run-cncp", "--out", "link-to-run"], "refuse"),
+    ("demo", ["--policy", "run-cncp/last.pt", "--no-video", "--out", "run-cncp"], "refuse"),
+    ("demo", ["--policy", "pol-conc", "--no-video", "--out", "pol-conc"], "refuse"),
     ("export", ["run-cncp", "--out", "pol-conc"], "refuse"),
     ("export", ["run-ppo", "--out", "exported"], "refuse"),
     ("export", ["run-cncp", "--checkpoint", "last", "--out", "exported"], "refuse"),
@@ -436,6 +442,7 @@ def round3_fixtures(work: Path) -> None:
     os.symlink("loop", work / "loop")
     os.symlink("exported/policy.json", work / "link-to-json")
     os.symlink("run-ppo/metrics.csv", work / "link-to-metrics.png")
+    os.symlink("run-cncp", work / "link-to-run")
     shutil.copy(work / "tone.wav", work / "tone2.wav")
     (work / "floor.json").write_text(json.dumps({"surface": "hard", "a": 60.0, "b": 10.0, "c": 5.0, "d": 0.0}))
     fields = {"normal_speed": (4,), "touchdown_tangential": (4,), "slide_speed": (4,), "foot_pos": (4, 3),

@@ -5,8 +5,8 @@ Each command names what it will write (`Output`: a file, or a directory and the 
 what it reads (input files) and the policy, run or export directories it reads. Before any work,
 `check_outputs` resolves every path with symlinks followed and refuses, in one line, an output file (or a
 file a directory output gets) that is an input, a file of a directory read, or another output of the same
-command. The
-writability checks of `quietpaw.config` (`check_output_file`, `check_output_dir`) run on the same paths.
+command, and a directory output that is itself a directory read. The writability checks of
+`quietpaw.config` (`check_output_file`, `check_output_dir`) run on the same paths.
 """
 
 from __future__ import annotations
@@ -66,9 +66,10 @@ def check_outputs(outputs: Iterable[Output], inputs: Iterable[tuple[str, PathLik
         (check_output_dir if out.directory else check_output_file)(out.path, out.option)
         target = resolved(out.path, out.option)
         shown = f"{out.option} {out.path}" + ("" if Path(out.path).absolute() == target else f" (= {target})")
-        for path in (target / name for name in out.names) if out.directory else (target,):
+        # a directory output may be neither a directory read nor hold a file of one among the names it writes
+        for path in (*(target / name for name in out.names), target) if out.directory else (target,):
             if path in protected:
-                inside = f": its {path.name}" if out.directory else ""
+                inside = f": its {path.name}" if path != target else ""
                 raise ConfigError(f"{shown}{inside} is {protected[path]}; expected an output path apart from "
                                   f"every input")
             if path in written:

@@ -85,6 +85,27 @@ def test_curves_and_eval_never_write_over_a_run_file(tmp_path, capsys):
     assert (run / "metrics.csv").read_text() == "iteration\n1\n" and (run / "eval.csv").read_text() == "kept\n"
 
 
+def test_eval_and_demo_never_write_into_a_run_or_policy_they_read(tmp_path, capsys):
+    """An output folder that is the run read (directly, by a checkpoint in it or through a symlink) is refused
+    even where none of its files would be replaced; inside one, every file the demo writes is checked."""
+    run = tmp_path / "run"
+    (run / "clips").mkdir(parents=True)
+    for name, text in (("config.json", "{}"), ("metrics.csv", "iteration\n1\n"), ("last.pt", "x"),
+                       ("clips/demo.mp4", "an earlier clip")):
+        (run / name).write_text(text)
+    os.symlink(run, tmp_path / "link-to-run")
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    refused(capsys, ["eval", str(run), "--out", str(run)], f"--out {run} is the run {run} this command reads")
+    refused(capsys, ["eval", str(run), "--out", str(tmp_path / "link-to-run")], f"(= {run})", "is the run")
+    for policy in (run, run / "last.pt"):
+        refused(capsys, ["demo", "--policy", str(policy), "--out", str(run), "--no-video"],
+                f"--out {run} is the policy {run} this command reads")
+    refused(capsys, ["demo", "--policy", str(run), "--out", str(run / "clips")], "its demo.mp4",
+            "clips/demo.mp4 of the policy")
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in run.iterdir()) == ["clips", "config.json", "last.pt", "metrics.csv"]
+
+
 def test_a_symlink_loop_is_named_not_a_traceback(tmp_path):
     loop = tmp_path / "loop"
     os.symlink(loop, loop)

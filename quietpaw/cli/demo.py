@@ -46,15 +46,16 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from quietpaw.demo.clip import ClipConfig
-    from quietpaw.demo.runner import SUMMARY_NAME, TABLE_NAME, DemoConfig, run_demo
+    from quietpaw.demo.runner import OUTPUT_NAMES, DemoConfig, run_demo
+    from quietpaw.learn.policy import policy_home
     from quietpaw.outputs import Output, check_outputs
 
     if args.torch_threads < 1:
         raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
     policy = Path(args.policy)
-    check_outputs([Output("--out", args.out, directory=True, names=(TABLE_NAME, SUMMARY_NAME))],  # before the rollouts
+    check_outputs([Output("--out", args.out, directory=True, names=OUTPUT_NAMES)],  # before the rollouts
                   [("--policy", args.policy if policy.is_file() else None)],
-                  [("policy", args.policy if policy.is_dir() else None)])
+                  [("policy", policy_home(policy))])  # a run's or shipped policy's checkpoint: its directory too
     check_speeds("--speeds", args.speeds or ())
     check_speeds("--video-vx", () if args.video_vx is None else (args.video_vx,))
     torch.set_num_threads(args.torch_threads)

@@ -45,6 +45,7 @@ VIDEO_EPSILONS = (1.0, 0.0)  # the clips, in this order: unconstrained, then qui
 HYPERVOLUME_REF = (1.0, 1.5)  # (normalized cost, tracking error m/s), the report's reference point
 TABLE_NAME, SUMMARY_NAME = "table.md", "summary.json"
 PARETO_NAME, CURVES_NAME, VIDEO_STEM = "pareto.png", "epsilon_curves.png", "demo"
+OUTPUT_NAMES = (TABLE_NAME, SUMMARY_NAME, PARETO_NAME, CURVES_NAME, f"{VIDEO_STEM}.mp4", f"{VIDEO_STEM}.gif")
 
 
 @dataclass(frozen=True)

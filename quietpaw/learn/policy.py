@@ -86,6 +86,16 @@ RUN_CHECKPOINTS = ("best", "last")  # the checkpoints a training run directory h
 SHIPPED_CHECKPOINT = "policy.pt"  # the single checkpoint of a shipped policy directory (policies/)
 
 
+def policy_home(path: str | os.PathLike) -> Path | None:
+    """The run or shipped policy directory that `path` (such a directory, or one of its checkpoints by
+    name: best.pt, last.pt, policy.pt) stands for, or None for a checkpoint that lies anywhere else."""
+    p = Path(path)
+    if p.is_dir():
+        return p
+    names = (SHIPPED_CHECKPOINT, *(f"{c}.pt" for c in RUN_CHECKPOINTS))
+    return p.parent if p.is_file() and p.name in names else None
+
+
 def run_checkpoint(run_dir: str | os.PathLike, name: str) -> Path:
     """RUN/<name>.pt (name 'best' or 'last'); in a shipped policy directory, which holds only
     policy.pt and no run checkpoints, that file. The path may not exist."""
