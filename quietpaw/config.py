@@ -12,13 +12,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import io
 import json
 import os
 import secrets
 import typing
 from pathlib import Path
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -116,6 +118,23 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
 TEMP_SUFFIX = ".tmp"  # atomic_write_bytes writes `.<name>.<random>.tmp` next to the target first
 
 
+@contextmanager
+def writing(path: str | os.PathLike, left: str = "the file is left as it was",
+            temp: str | os.PathLike | None = None) -> Iterator[None]:
+    """Name `path` in an OSError of writing it that names no file, or only the temporary file `temp`: a
+    full disk (ENOSPC, EDQUOT) or a read-only file system (EROFS) fails a write, flush or fsync without a
+    filename. The error becomes "[Errno 28] cannot write PATH: No space left on device (ENOSPC); LEFT",
+    `left` saying what remains of the file."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None and (temp is None or os.fspath(exc.filename) != os.fspath(temp)):
+            raise
+        code = errno.errorcode.get(exc.errno or 0)
+        what = (exc.strerror or str(exc) or type(exc).__name__) + (f" ({code})" if code else "")
+        raise OSError(exc.errno, f"cannot write {path}: {what}; {left}") from exc
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write `data` to `path` via a temporary file in the same folder, then rename: a reader (or a crash)
     sees the old file or the new one, never a part. The file gets the user's umask (0o666 & ~umask),
@@ -125,16 +144,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     while True:
         tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}{TEMP_SUFFIX}"
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            with writing(path, temp=tmp):
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
             break
         except FileExistsError:
             continue
     try:
-        with os.fdopen(fd, "wb") as f:
+        with writing(path, temp=tmp), os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with writing(path, temp=tmp):
+            os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.config import (TEMP_SUFFIX, ConfigError, atomic_write_bytes, flatten, from_dict, load_json, save_json,
-                             to_dict)
+                             to_dict, writing)
 from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
 from quietpaw.learn.config import TrainConfig
 from quietpaw.learn.loggers import TENSORBOARD_DIR, WANDB_DIR, Logger, make_logger
@@ -157,7 +157,8 @@ class MetricsLog:
         atomic_write_bytes(path, (_csv_line(COLUMNS) + "".join(rows)).encode())
 
     def append(self, metrics: dict[str, float]) -> None:
-        with open(self.path, "a", newline="") as f:
+        with writing(self.path, "its last row may be cut, which --resume rebuilds from the checkpoint"), \
+                open(self.path, "a", newline="") as f:
             f.write(_csv_line([_fmt(metrics[c]) for c in COLUMNS]))
 
 
