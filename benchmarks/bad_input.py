@@ -31,6 +31,9 @@ import numpy as np
 
 from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the unsafe policies the tests build too
+from unsafe_policies import huge_output_onnx, swap_joint_terms  # noqa: E402
+
 QUIETPAW = str(Path(sys.executable).with_name("quietpaw"))
 SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
 RO = "RO"  # how the table names the read-only folder
@@ -247,8 +250,6 @@ ROUND3: list[tuple[str, list[str], str]] = [
      "refuse"),
     ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--probe.duration-s", "1e9", *SMALL],
      "refuse"),
-    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.action-scale", "0.5", *SMALL],
-     "refuse"),
     # -- messages name the thing ---------------------------------------------------------------------
     ("train", ["--config", "bad-utf8.json", "--run-dir", "t3", *SMALL], "refuse"),
     ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--seed", "9" * 30, *SMALL], "refuse"),
@@ -281,10 +282,6 @@ ROUND3: list[tuple[str, list[str], str]] = [
     ("audio", ["tone.wav", "--background", "tone2.wav", "--plot", "tone2.wav"], "refuse"),
     ("curves", ["run-ppo", "--out", "link-to-metrics.png"], "refuse"),
     ("report", ["garbage-eval", "--out", "garbage-eval"], "refuse"),
-    ("eval", ["run-cncp", "--out", "run-cncp"], "refuse"),
-    ("eval", ["run-cncp", "--out", "link-to-run"], "refuse"),
-    ("demo", ["--policy", "run-cncp/last.pt", "--no-video", "--out", "run-cncp"], "refuse"),
-    ("demo", ["--policy", "pol-conc", "--no-video", "--out", "pol-conc"], "refuse"),
     ("export", ["run-cncp", "--out", "pol-conc"], "refuse"),
     ("export", ["run-ppo", "--out", "exported"], "refuse"),
     ("export", ["run-cncp", "--checkpoint", "last", "--out", "exported"], "refuse"),
@@ -311,6 +308,13 @@ ROUND3: list[tuple[str, list[str], str]] = [
     ("eval", ["run-cncp", "--out", "ev3", "--duration", "1e9"], "refuse"),
     ("calibrate-surface", ["exported", "--out", "f.json", "--measure", "1e9"], "refuse"),
     ("demo", ["--policy", "run-cncp", "--no-video", "--out", "dm3", "--duration", "1e9"], "refuse"),
+    # -- training's action scale held to the deploy's bound; an output folder that is a run or policy read ---
+    ("train", ["--method", "cncp", "--iterations", "1", "--run-dir", "t3", "--env.action-scale", "0.5", *SMALL],
+     "refuse"),
+    ("eval", ["run-cncp", "--out", "run-cncp"], "refuse"),
+    ("eval", ["run-cncp", "--out", "link-to-run"], "refuse"),
+    ("demo", ["--policy", "run-cncp/last.pt", "--no-video", "--out", "run-cncp"], "refuse"),
+    ("demo", ["--policy", "pol-conc", "--no-video", "--out", "pol-conc"], "refuse"),
 ]
 # Fixtures a refused case must leave as they were.
 WATCHED = ("pol-conc", "run-unstarted2", "run-huge", "run-kept2", "foreign", "run-edited", "exported", "log.npz",
@@ -389,28 +393,6 @@ def _policy_copy(work: Path, name: str, change=None, onnx: bytes | None = None) 
     (out / "policy.onnx").write_bytes(with_metadata(onnx or (shipped / "policy.onnx").read_bytes(), meta))
 
 
-def _swap_joint_terms(meta: dict) -> None:
-    names = [t["name"] for t in meta["observation"]]
-    i, j = names.index("joint_pos"), names.index("joint_vel")
-    meta["observation"][i], meta["observation"][j] = meta["observation"][j], meta["observation"][i]
-
-
-def _huge_onnx(obs_dim: int) -> bytes:
-    """An ONNX graph that answers every observation with actions of 1e30 (no clipping inside)."""
-    import io
-
-    import torch
-
-    class Huge(torch.nn.Module):
-        def forward(self, obs):
-            return obs[:, :12] * 0.0 + 1e30
-
-    buffer = io.BytesIO()
-    torch.onnx.export(Huge(), (torch.zeros(1, obs_dim),), buffer, input_names=["obs"], output_names=["actions"],
-                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
-    return buffer.getvalue()
-
-
 def _narrow(meta: dict) -> None:
     meta["joint_limits"][4] = [0.75, 0.8]
     meta["default_joint_pos"][4] = 0.78
@@ -452,8 +434,8 @@ def round3_fixtures(work: Path) -> None:
                                                  / "policy.json").read_text())["observation"])
     _policy_copy(work, "pol-cncp")
     _policy_copy(work, "pol-scale8", lambda m: m.update(action_scale=[8 * a for a in m["action_scale"]]))
-    _policy_copy(work, "pol-swapped", _swap_joint_terms)
-    _policy_copy(work, "pol-huge", onnx=_huge_onnx(obs_dim))
+    _policy_copy(work, "pol-swapped", swap_joint_terms)
+    _policy_copy(work, "pol-huge", onnx=huge_output_onnx(obs_dim))
     _policy_copy(work, "pol-height", lambda m: m["command_defaults"].__setitem__(9, 1.0))
     _policy_copy(work, "pol-gait1000", lambda m: (m["gait"].update(frequency_hz=1000.0),
                                                  m["command_defaults"].__setitem__(3, 1000.0)))

@@ -294,23 +294,11 @@ def test_bad_input_is_refused_before_any_command(standing_policy, tmp_path):
     StandDown) and no command. Catches a check moved after DDS opens (the pre-fix `--stand-down -5`,
     refused only after StandDown was sent; a policy check after the first state) and a check dropped
     (the run then reaches the robot: each runs with duration_s 1)."""
-    import gc
-
-    from cyclonedds.sub import DataReader
-    from cyclonedds.topic import Topic
-
     domain_id = DOMAIN + 3
     report = tmp_path / "robot.json"
     robot = _robot(domain_id, report)
     try:
-        domain, dp = msgs.open_participant(domain_id, "lo")
-        states = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_))
-        deadline = time.monotonic() + 20
-        while not [s for s in states.take(N=4) if isinstance(s, msgs.LowState_)]:  # the robot is up
-            assert time.monotonic() < deadline and robot.poll() is None, "the simulated robot did not start"
-            time.sleep(0.05)
-        del states, dp, domain  # one Domain per id and process: run_deploy must be able to open its own
-        gc.collect()
+        _wait_for_robot(robot, domain_id)
         for case, edit, options, error, message in BAD_INPUT:
             directory = standing_policy if edit is None else _break(standing_policy, tmp_path, case.replace(" ", "_"),
                                                                      edit)
@@ -451,6 +439,24 @@ def _robot(domain, report, *options):
     # real time (0.7x alone), so the robot's clock lagged the bridge's; the watchdog allows 100 ms
     return _python("-m", "quietpaw.deploy.sim_robot", "--domain-id", str(domain), "--duration", "25",
                    "--state-every", "5", "--report", str(report), *options)
+
+
+def _wait_for_robot(robot, domain_id: int, timeout_s: float = 20.0) -> None:
+    """Until the simulated robot `robot` publishes rt/lowstate on `domain_id`; then this process's participant
+    is closed again (one Domain per id and process: run_deploy must be able to open its own)."""
+    import gc
+
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    domain, dp = msgs.open_participant(domain_id, "lo")
+    states = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_))
+    deadline = time.monotonic() + timeout_s
+    while not [s for s in states.take(N=4) if isinstance(s, msgs.LowState_)]:
+        assert time.monotonic() < deadline and robot.poll() is None, "the simulated robot did not start"
+        time.sleep(0.05)
+    del states, dp, domain
+    gc.collect()
 
 
 def _finish(robot, bridge, timeout=25.0):

@@ -3,7 +3,6 @@ drives the motors, a clamp that holds at any joint-range width, the pre-flight i
 opens, and the bridge's joint-target rate limit with its fault; each unsafe class refused against a live
 simulated Go2 that never sees a command writer."""
 
-import gc
 import json
 import shutil
 import signal
@@ -12,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
-from torch import nn
 
 from quietpaw.deploy.contract import ContractError, load_exported, validate_metadata
 from quietpaw.deploy.export import with_metadata
@@ -24,7 +21,8 @@ from quietpaw.deploy.safety import RateLimit, SafetyConfig, clamp_targets, inner
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, _preflight, run_deploy  # noqa: E402
 
-from test_deploy import DOMAIN, _robot, _state  # noqa: E402
+from test_deploy import DOMAIN, _robot, _state, _wait_for_robot  # noqa: E402
+from unsafe_policies import huge_output_onnx, swap_joint_terms  # noqa: E402
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policies" / "cncp-flat"
 META = json.loads((SHIPPED / "policy.json").read_text())
@@ -133,31 +131,9 @@ def _copy(tmp_path: Path, name: str, change=None, onnx: bytes | None = None) -> 
     return out
 
 
-def _swap_joint_terms(meta):
-    names = [t["name"] for t in meta["observation"]]
-    i, j = names.index("joint_pos"), names.index("joint_vel")
-    meta["observation"][i], meta["observation"][j] = meta["observation"][j], meta["observation"][i]
-
-
-def _huge_output_onnx(obs_dim: int) -> bytes:
-    import io
-
-    class Huge(nn.Module):
-        def forward(self, obs):
-            return obs[:, :12] * 0.0 + 1e30
-
-    buffer = io.BytesIO()
-    torch.onnx.export(Huge(), (torch.zeros(1, obs_dim),), buffer, input_names=["obs"], output_names=["actions"],
-                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}}, dynamo=False)
-    return buffer.getvalue()
-
-
 @pytest.mark.slow
 def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, tmp_path):  # noqa: F811
     """Against a live simulated Go2: the robot sees no rt/lowcmd writer, no request and no command."""
-    from cyclonedds.sub import DataReader
-    from cyclonedds.topic import Topic
-
     obs_dim = load_exported(SHIPPED).contract.obs_dim
     narrow = tmp_path / "narrow"
     shutil.copytree(standing_policy, narrow)
@@ -168,8 +144,8 @@ def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, 
     (narrow / "policy.onnx").write_bytes(with_metadata((standing_policy / "policy.onnx").read_bytes(), meta))
     cases = [(_copy(tmp_path, "scale8", lambda m: m.update(action_scale=[8 * a for a in m["action_scale"]])),
               "action_scale of FL_hip_joint = 1 rad"),
-             (_copy(tmp_path, "swapped", _swap_joint_terms), "pre-flight of .*: the simulated Go2 fell"),
-             (_copy(tmp_path, "huge", onnx=_huge_output_onnx(obs_dim)), "actions reach 1e\\+30, outside action_clip"),
+             (_copy(tmp_path, "swapped", swap_joint_terms), "pre-flight of .*: the simulated Go2 fell"),
+             (_copy(tmp_path, "huge", onnx=huge_output_onnx(obs_dim)), "actions reach 1e\\+30, outside action_clip"),
              (_copy(tmp_path, "height", lambda m: m["command_defaults"].__setitem__(9, 1.0)), "body_height = 1"),
              (_copy(tmp_path, "gait", lambda m: (m["gait"].update(frequency_hz=1000.0),
                                                  m["command_defaults"].__setitem__(3, 1000.0))),
@@ -180,14 +156,7 @@ def test_every_unsafe_policy_class_is_refused_before_dds_opens(standing_policy, 
     report = tmp_path / "robot.json"
     robot = _robot(domain_id, report)
     try:
-        domain, dp = msgs.open_participant(domain_id, "lo")
-        states = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_))
-        deadline = time.monotonic() + 20
-        while not [s for s in states.take(N=4) if isinstance(s, msgs.LowState_)]:
-            assert time.monotonic() < deadline and robot.poll() is None, "the simulated robot did not start"
-            time.sleep(0.05)
-        del states, dp, domain
-        gc.collect()
+        _wait_for_robot(robot, domain_id)
         for directory, message in cases:
             with pytest.raises(ContractError, match=message):
                 run_deploy(directory, BridgeConfig(interface="lo", domain_id=domain_id, duration_s=1.0,
