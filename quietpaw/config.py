@@ -183,6 +183,8 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{what} {path} is a directory; expected a file name")
+    if path.exists() and not path.is_file():  # an atomic write would rename a new file over a device or pipe
+        raise ConfigError(f"{what} {path} is a device or other special file; expected a regular file name")
     _check_writable_parent(path, what)
     return path
 

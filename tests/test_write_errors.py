@@ -63,3 +63,17 @@ def test_a_metrics_row_on_a_full_disk_names_metrics_csv(tmp_path):
     with pytest.raises(OSError, match=rf"^\[Errno 28\] cannot write {path}: No space left on device \(ENOSPC\); "
                                       r"its last row may be cut, which --resume rebuilds from the checkpoint$"):
         log.append({c: 1.0 for c in COLUMNS})
+
+
+
+def test_an_output_on_a_device_or_pipe_is_refused_before_it_is_replaced(tmp_path):
+    """An atomic write renames a new file over its target: as root, --out /dev/full would replace the device."""
+    from quietpaw.config import ConfigError, check_output_file
+
+    with pytest.raises(ConfigError, match="--out /dev/null is a device or other special file"):
+        check_output_file("/dev/null", "--out")
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigError, match="is a device or other special file"):
+        check_output_file(fifo, "--out")
+    assert check_output_file(tmp_path / "new.csv", "--out") == tmp_path / "new.csv"  # a plain file name passes
