@@ -14,21 +14,14 @@ from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.outputs import Output, check_outputs
 
+from cli_errors import one_line_error as refused
+
 
 SHIPPED = Path(__file__).resolve().parent.parent / "policies" / "conc-flat"
 
 
 def snapshot(directory: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(directory.iterdir()) if p.is_file()}
-
-
-def refused(capsys, argv, *fragments) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "Traceback" not in err, err
-    for fragment in fragments:
-        assert fragment in err, err
-    return err
 
 
 @pytest.fixture

@@ -6,22 +6,15 @@ import wave
 import numpy as np
 import pytest
 
-from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.sim import go2
 from quietpaw.task.config import EnvConfig
 
+from cli_errors import one_line_error as refused
+
 
 TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "--torch-threads", "1",
          "--physics-threads", "1", "--no-progress"]
-
-
-def refused(capsys, argv, *fragments) -> None:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "Traceback" not in err, err
-    for fragment in fragments:
-        assert fragment in err, err
 
 
 @pytest.mark.parametrize("override, named", [

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from quietpaw.cli import main
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
+
+from cli_errors import one_line_error
 
 
 
@@ -57,21 +58,6 @@ def test_nan_actions_are_zeroed_and_counted(env):
 
 
 # -- one clear line for every bad input -------------------------------------------------------------
-
-def one_line_error(capsys, argv, *fragments) -> str:
-    """Run the CLI in this process: exit 2, one line on stderr beginning `quietpaw CMD: error:`, holding
-    every fragment, and no traceback (argparse's own errors exit through SystemExit)."""
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    assert err.startswith(f"quietpaw {argv[0]}: error: ") and err.count("\n") == 1, err
-    for fragment in fragments:
-        assert fragment in err, err
-    return err
-
 
 def test_output_paths_are_checked_before_any_work(capsys, tmp_path):
     """--csv naming a directory was refused only after the simulation (losing it), a read-only or
