@@ -68,18 +68,14 @@ def test_the_shipped_policy_walks_on_an_sdk_robot_side(tmp_path, epsilon):
 
 
 @pytest.mark.slow
-def test_stale_state_from_an_sdk_robot_side_goes_to_damping(tmp_path):
-    rc, out, report, rows = drive(tmp_path, "stale", robot_options=["--stop-state-after", "4"],
+@pytest.mark.parametrize("name, robot_option, message", [
+    ("stale", "--stop-state-after", "stale state"),  # the robot side stops publishing: damping
+    ("crc", "--bad-crc-after", "corrupt state: 5 rt/lowstate samples in a row failed their CRC"),
+])
+def test_stale_or_corrupt_state_from_an_sdk_robot_side_faults_to_damping(tmp_path, name, robot_option, message):
+    rc, out, report, rows = drive(tmp_path, name, robot_options=[robot_option, "4"],
                                   deploy_options=["--duration", "20"])
-    assert rc == 1 and "stale state" in out, out
-    assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
-
-
-@pytest.mark.slow
-def test_a_run_of_corrupt_states_faults(tmp_path):
-    rc, out, report, rows = drive(tmp_path, "crc", robot_options=["--bad-crc-after", "4"],
-                                  deploy_options=["--duration", "20"])
-    assert rc == 1 and "corrupt state: 5 rt/lowstate samples in a row failed their CRC" in out, out
+    assert rc == 1 and message in out, out
     assert report["last_kp"] == [0.0] * 12 and report["last_kd"] == [3.0] * 12
 
 
