@@ -12,7 +12,9 @@ cone, the quiet end's dB(A) and tracking at 1 m/s, the gates and the score.
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
+import io
 from pathlib import Path
 
 from quietpaw.cli import run_script
@@ -20,6 +22,7 @@ from quietpaw.config import atomic_write_bytes
 from quietpaw.evaluate.probe import probe
 from quietpaw.learn.config import ProbeConfig
 from quietpaw.learn.policy import load_policy
+from quietpaw.outputs import Output, check_outputs
 
 SHOWN = ("probe_knob_mjx_db", "probe_knob_cone_db", "probe_quiet_db_a", "probe_quiet_tracking_error",
          "probe_worst_tracking_error", "probe_monotone_rise_db", "probe_fall_rate", "probe_score")
@@ -35,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.checkpoints:
         if not Path(path).is_file():
             raise FileNotFoundError(f"{path}: no such checkpoint file")
+    check_outputs([Output("--out", args.out)], inputs=[("CHECKPOINT", path) for path in args.checkpoints])
     cfg = dataclasses.replace(ProbeConfig(), seed=args.seed)
     rows = []
     print("| run | iteration | " + " | ".join(n.removeprefix("probe_") for n in SHOWN) + " |")
@@ -48,9 +52,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {row['run']} | {policy.iteration} | " + " | ".join(f"{result.get(n, float('nan')):.3g}"
                                                                    for n in SHOWN) + " |", flush=True)
     if args.out:
-        columns = list(dict.fromkeys(k for r in rows for k in r))
-        lines = [",".join(columns)] + [",".join(str(r.get(c, "")) for c in columns) for r in rows]
-        atomic_write_bytes(Path(args.out), ("\n".join(lines) + "\n").encode())
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_bytes(Path(args.out), buffer.getvalue().encode())
     return 0
 
 
