@@ -6,7 +6,7 @@ simulators are: MuJoCo underneath, paced to wall-clock time. Run by tests/test_s
 
 (the options' times: s since the first command; SIGTERM ends it early)
 
-It publishes rt/lowstate at 100 Hz (CRC by the SDK), executes rt/lowcmd whose CRC the SDK accepts (counting
+It publishes rt/lowstate at 100 Hz (REPORT.json.ready appears at the first one) (CRC by the SDK), executes rt/lowcmd whose CRC the SDK accepts (counting
 the others), answers the motion switcher's CheckMode as already released, and writes a report on exit.
 """
 
@@ -96,6 +96,8 @@ def main(argv):
                 corrupted += 1
             state_pub.Write(s)
             published += 1
+            if published == 1:  # the test starts the bridge only now (a loaded machine imports slowly)
+                open(report_path + ".ready", "w").close()
         if k % 25 == 0:
             kp, kd = (float(commands[-1][:, 2].mean()), float(commands[-1][:, 3].mean())) if commands else (np.nan,) * 2
             trace.append([t, float(data.qpos[2]), float(data.qvel[0]), kp, kd, time.monotonic() - start])

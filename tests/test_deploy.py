@@ -185,6 +185,16 @@ def test_operator_inputs_change_epsilon_and_velocity_within_limits(standing_poli
     assert ctrl.velocity[0] == pytest.approx(1.5)  # 0.75 + 1.0, clipped to max_vx
 
 
+@pytest.mark.parametrize("domain_id", [-1, 232, 250])
+def test_a_dds_domain_whose_ports_do_not_fit_is_refused(domain_id):
+    """Domain 232 discovers the robot and then drops writes to ports past 65535: refused, as any outside 0..231."""
+    from quietpaw.config import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"domain_id = {domain_id}: expected a DDS domain in 0..231"):
+        BridgeConfig(domain_id=domain_id)
+    assert BridgeConfig(domain_id=231).domain_id == 231
+
+
 @pytest.mark.slow
 def test_controller_with_a_governor_sets_epsilon_and_only_lowers_the_speed(standing_policy):
     from quietpaw.config import ConfigError
@@ -437,7 +447,7 @@ def test_the_simulated_robot_config_takes_only_a_whole_number_of_steps(value):
 def _robot(domain, report, *options):
     # 100 Hz state: publishing 500 Python-serialized states a second kept a 2-core AMD EPYC under
     # real time (0.7x alone), so the robot's clock lagged the bridge's; the watchdog allows 100 ms
-    return _python("-m", "quietpaw.deploy.sim_robot", "--domain-id", str(domain), "--duration", "25",
+    return _python("-m", "quietpaw.deploy.sim_robot", "--domain-id", str(domain), "--duration", "120",
                    "--state-every", "5", "--report", str(report), *options)
 
 
@@ -459,7 +469,7 @@ def _wait_for_robot(robot, domain_id: int, timeout_s: float = 20.0) -> None:
     gc.collect()
 
 
-def _finish(robot, bridge, timeout=25.0):
+def _finish(robot, bridge, timeout=90.0):  # the pre-flight alone takes 30 s on a loaded machine
     out, _ = bridge.communicate(timeout=timeout)
     robot.send_signal(signal.SIGTERM)
     robot_out, _ = robot.communicate(timeout=10)
@@ -476,12 +486,14 @@ def _log(path):
 @pytest.mark.slow
 def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(standing_policy, tmp_path):
     report = tmp_path / "robot.json"
-    robot = _robot(DOMAIN, report, "--tip-after", "4.0", "--remote-ly", "0:0,2:0.5")
+    # the robot's first two answers are lost (its response writer late to discover ours): the bridge asks again
+    robot = _robot(DOMAIN, report, "--tip-after", "4.0", "--remote-ly", "0:0,2:0.5", "--lose-answers", "2")
     bridge = _deploy(standing_policy, DOMAIN, "--epsilon", "0.4", "--duration", "7", "--log", str(tmp_path / "b.csv"))
     rc, out, robot_rc, robot_out = _finish(robot, bridge)
     assert robot_rc == 0, robot_out
     assert rc == 1 and "fall: trunk tilt" in out, out  # a fault: exit code 1
     r = json.loads(report.read_text())
+    assert r["lost_answers"] == 2 and r["requests"] >= 6  # CheckMode x3, StandDown, ReleaseMode, CheckMode
     assert r["stand_down_at"] < r["released_at"] <= r["first_command_at"]  # sport mode released first
     assert r["ignored_in_sport_mode"] == 0 and r["bad_crc"] == 0 and r["commands"] > 200
     trace = np.array([[np.nan if v is None else v for v in row] for row in r["trace"]], dtype=float)

@@ -5,7 +5,7 @@ import torch
 
 from quietpaw.config import ConfigError
 from quietpaw.learn.config import LagrangeConfig
-from quietpaw.learn.lagrange import PIDLagrangian
+from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
 
 
 def run(pid: PIDLagrangian, cost: list[float], iterations: int) -> list[torch.Tensor]:
@@ -34,6 +34,33 @@ def test_integral_is_capped_so_the_multiplier_recovers_quickly():
     assert pid.integral.item() <= cfg.lambda_max
     after = torch.stack(run(pid, [0.0], 40))
     assert after[-1].item() < cfg.lambda_max - 1.0
+
+
+def test_the_cap_schedule_holds_the_start_then_rises_linearly_to_lambda_max():
+    cfg = LagrangeConfig(lambda_max=8.0, lambda_max_start=2.0, cap_rise=(0.25, 0.5))
+    caps = [lambda_cap(cfg, k, 1000) for k in range(1000)]
+    assert caps[0] == caps[250] == 2.0 and caps[500] == caps[999] == 8.0
+    assert caps[375] == pytest.approx(5.0)  # halfway through the rise
+    assert all(b >= a for a, b in zip(caps, caps[1:]))
+    assert lambda_cap(LagrangeConfig(lambda_max=8.0), 0, 1000) == 8.0  # no start: the cap throughout
+
+
+def test_a_violating_multiplier_follows_the_rising_cap_and_never_passes_it():
+    cfg = LagrangeConfig(lambda_max=8.0, lambda_max_start=1.0, cap_rise=(0.2, 0.6))
+    pid = PIDLagrangian(cfg, torch.tensor([0.0]))
+    lam = [pid.update(torch.tensor([1.0]), lambda_cap(cfg, k, 500)).item() for k in range(500)]
+    assert max(lam[:100]) == 1.0  # held at the starting cap while the violation lasts
+    assert all(v <= lambda_cap(cfg, k, 500) + 1e-6 for k, v in enumerate(lam))
+    assert lam[-1] == 8.0 and lam[200] < 8.0  # the integral climbs with the cap, not at once
+
+
+@pytest.mark.parametrize("overrides", [dict(lambda_max_start=4.0, lambda_max=3.0), dict(lambda_max_start=0.0),
+                                       dict(lambda_max_start=1.0, cap_rise=(0.6, 0.3)),
+                                       dict(lambda_max_start=1.0, cap_rise=(0.2, 1.5)),
+                                       dict(lambda_max_start=1.0, lambda_init=2.0)])
+def test_a_bad_cap_schedule_is_refused(overrides):
+    with pytest.raises(ConfigError, match="lagrange"):
+        LagrangeConfig(**overrides)
 
 
 def test_derivative_term_reacts_only_to_rising_cost():

@@ -2,11 +2,13 @@
 ChannelFactoryInitialize(DOMAIN, "lo")): they find each other on lo, the CRCs agree both ways, the shipped
 policy walks at epsilon 1 and 0, stale state goes to damping, and a run of corrupt states faults."""
 
+import csv
 import json
 import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = REPO / "policies" / "cncp-flat"
-DOMAIN = 231 + os.getpid() % 2  # above test_deploy's domains (10 .. 229)
+DOMAIN = 230 + os.getpid() % 2  # above test_deploy's domains (10 .. 229); 232 up: DDS ports past 65535
 
 
 def _run(cmd, **kw):
@@ -31,15 +33,20 @@ def drive(tmp_path, name, robot_options=(), deploy_options=(), robot_s=60.0):
     log = tmp_path / f"{name}.csv"
     robot = _run([sys.executable, str(REPO / "tests" / "sdk_robot.py"), str(DOMAIN), str(report), str(robot_s),
                   *robot_options])
+    ready, deadline = Path(f"{report}.ready"), time.monotonic() + 120
+    while not ready.exists():  # the bridge waits 3 s for a first state: start it once the robot side publishes
+        if robot.poll() is not None or time.monotonic() > deadline:
+            robot.kill()
+            pytest.fail(f"the SDK robot side never published: {robot.communicate()[0]}")
+        time.sleep(0.1)
     bridge = _run([sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())", "deploy",
                    str(SHIPPED), "--interface", "lo", "--domain-id", str(DOMAIN), "--no-keyboard", "--ramp", "1.0",
                    "--stand-down", "0", "--log", str(log), *deploy_options])
-    out, _ = bridge.communicate(timeout=90)
+    out, _ = bridge.communicate(timeout=240)  # the pre-flight alone takes 30 s on a loaded machine
     robot.send_signal(signal.SIGTERM)
     robot_out, _ = robot.communicate(timeout=30)
     assert robot.returncode == 0, robot_out
-    import csv
-
+    assert log.exists(), out  # the bridge wrote no log: say why
     with open(log) as f:
         rows = list(csv.DictReader(f))
     return bridge.returncode, out, json.loads(report.read_text()), rows

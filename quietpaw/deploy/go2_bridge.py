@@ -59,6 +59,12 @@ class BridgeError(RuntimeError):
     """The robot cannot be reached or does not answer as the protocol requires."""
 
 
+# DDS's ports are 7400 + 250 * domain + offsets (up to ~20 for a few participants on one host), so 231 is
+# the highest domain whose unicast ports all fit under 65536 (232 discovers, then drops some writes).
+MAX_DOMAIN_ID = 231
+RPC_RESEND_S = 0.5  # an unanswered service request is written again after this long (s)
+
+
 @dataclass
 class BridgeConfig:
     """One deploy run.
@@ -99,6 +105,9 @@ class BridgeConfig:
     preflight: bool = True
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.domain_id, int) and 0 <= self.domain_id <= MAX_DOMAIN_ID):
+            raise ConfigError(f"domain_id = {self.domain_id}: expected a DDS domain in 0..{MAX_DOMAIN_ID} (the Go2 "
+                              f"uses 0; above {MAX_DOMAIN_ID} DDS's unicast ports pass 65535)")
         for name in ("vx", "vy", "yaw_rate"):
             limit, ceiling = getattr(self, f"max_{name}"), COMMAND_LIMITS[name]
             if not 0 < limit <= ceiling:
@@ -387,8 +396,15 @@ class DdsLink:
                                   f"(no match within {timeout:g} s)")
             time.sleep(0.01)
         self._request_id += 1
-        writer.write(m.request(api_id, self._request_id, parameter))
-        while time.monotonic() < end:
+        request = m.request(api_id, self._request_id, parameter)
+        end, next_write = time.monotonic() + timeout, 0.0
+        while (now := time.monotonic()) < end:
+            # Our reader matching the service's response writer does not mean its writer has matched us yet
+            # (discovery is per side): an answer written before then is lost, so the request goes again, with
+            # the same id (CheckMode, StandDown and ReleaseMode are idempotent), until one is answered.
+            if now >= next_write:
+                writer.write(request)
+                next_write = now + RPC_RESEND_S
             for r in reader.take(N=16):
                 if isinstance(r, m.Response_) and r.header.identity.id == self._request_id:
                     return int(r.header.status.code), r.data

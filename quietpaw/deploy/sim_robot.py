@@ -53,6 +53,8 @@ class SimRobotConfig:
         tip_torque (N m, about the world x axis) starts to act on the trunk for tip_s seconds,
         as a strong sideways shove would (None: never).
     remote_ly: left-stick forward deflection over time since the first accepted command.
+    lose_answers: the first this many service requests get no answer, as when the robot's response
+        writer has not yet discovered the bridge's reader (the bridge must ask again).
     trace_every_s: period of the trace in the report (s).
     """
 
@@ -67,17 +69,21 @@ class SimRobotConfig:
     tip_torque: float = 25.0
     tip_s: float = 0.5
     remote_ly: Schedule = ()
+    lose_answers: int = 0
     trace_every_s: float = 0.05
 
     def __post_init__(self) -> None:
         if not (isinstance(self.state_every, int) and not isinstance(self.state_every, bool) and self.state_every >= 1):
             raise ConfigError(f"state_every = {self.state_every!r}: expected a whole number >= 1")
+        if not (isinstance(self.lose_answers, int) and self.lose_answers >= 0):
+            raise ConfigError(f"lose_answers = {self.lose_answers!r}: expected a whole number >= 0")
 
 
 @dataclass
 class _Report:
     commands: int = 0  # accepted low-level commands
     requests: int = 0  # service (RPC) requests received
+    lost_answers: int = 0  # of them, left unanswered (SimRobotConfig.lose_answers)
     command_writers: int = 0  # rt/lowcmd writers ever matched (a deploy that opened DDS)
     bad_crc: int = 0
     ignored_in_sport_mode: int = 0
@@ -182,6 +188,9 @@ class SimGo2:
                 if not isinstance(req, msgs.Request_):
                     continue
                 self.report.requests += 1
+                if self.report.lost_answers < self.cfg.lose_answers:
+                    self.report.lost_answers += 1
+                    continue
                 api = req.header.identity.api_id
                 code, data = 0, ""
                 if name == "motion_switcher" and api == msgs.API_CHECK_MODE:
@@ -276,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=30.0, help="wall-clock seconds (default: 30)")
     p.add_argument("--tip-after", type=float, help="shove the robot over this many s after the first accepted command")
     p.add_argument("--remote-ly", metavar="T:LY,...", help="left stick forward over time since the first command")
+    p.add_argument("--lose-answers", type=int, default=0, metavar="N",
+                   help="leave the first N service requests unanswered (default: 0)")
     p.add_argument("--report", help="write a JSON report here on exit")
     p.add_argument("--state-every", type=int, default=1, metavar="N",
                    help="publish rt/lowstate every N physics steps (default 1: 500 Hz, as the robot; a CPU "
@@ -284,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = SimRobotConfig(domain_id=args.domain_id, interface=args.interface, scene=args.scene,
                              duration_s=args.duration, tip_after_s=args.tip_after, state_every=args.state_every,
+                             lose_answers=args.lose_answers,
                              remote_ly=parse_schedule(args.remote_ly, "--remote-ly") if args.remote_ly else ())
     except ConfigError as exc:
         p.error(str(exc))

@@ -106,6 +106,11 @@ class LagrangeConfig:
     cost_ema_alpha: float = 0.9  # EMA weight of the past for J across iterations (cost smoothing)
     lambda_init: float = 0.0  # initial multiplier (starts the integral term)
     lambda_max: float = 3.0  # multiplier cap (standardized advantages: the reward keeps 1/4); caps the integral
+    # The cap's schedule over the run (`quietpaw.learn.lagrange.lambda_cap`): lambda_max_start until the
+    # fraction cap_rise[0] of the run, then linear to lambda_max at cap_rise[1]. None: lambda_max throughout.
+    # A low cap early lets the whole policy learn to walk before the quiet epsilons are held to their level.
+    lambda_max_start: float | None = None
+    cap_rise: tuple[float, float] = (0.25, 0.5)  # fractions of cfg.iterations where the cap starts and ends rising
     # Cost advantages in the constraint's own units: env i's A_c times d level / dJ at its smoothed J_i
     # (the chain rule through c_hat's dB level; 1/J_i for the acoustic cost), so a quiet slow gait's
     # constraint pushes as hard as a loud fast one's (`quietpaw.learn.ppo_lagrangian`, "Scales").
@@ -118,8 +123,16 @@ class LagrangeConfig:
         for name in ("p_ema_alpha", "d_ema_alpha", "cost_ema_alpha"):
             _in_range(f"lagrange.{name}", getattr(self, name), 0.0, 0.999999)
         _positive("lagrange.lambda_max", self.lambda_max)
-        _require(self.lambda_init <= self.lambda_max, "lagrange.lambda_init", self.lambda_init,
-                 f"at most lambda_max = {self.lambda_max}")
+        if self.lambda_max_start is not None:
+            _positive("lagrange.lambda_max_start", self.lambda_max_start)
+            _require(self.lambda_max_start <= self.lambda_max, "lagrange.lambda_max_start", self.lambda_max_start,
+                     f"at most lambda_max = {self.lambda_max} (the cap rises to it)")
+        self.cap_rise = tuple(self.cap_rise)  # type: ignore[assignment]
+        _require(len(self.cap_rise) == 2 and 0.0 <= self.cap_rise[0] <= self.cap_rise[1] <= 1.0, "lagrange.cap_rise",
+                 self.cap_rise, "two fractions of the run, 0 <= start <= end <= 1")
+        cap0 = self.lambda_max if self.lambda_max_start is None else self.lambda_max_start
+        _require(self.lambda_init <= cap0, "lagrange.lambda_init", self.lambda_init,
+                 f"at most the starting cap = {cap0}")
 
     @staticmethod
     def upgrade(data: dict) -> dict:

@@ -70,6 +70,17 @@ def identity_level(cost: torch.Tensor) -> torch.Tensor:
     return cost
 
 
+def lambda_cap(cfg: LagrangeConfig, iteration: int, iterations: int) -> float:
+    """The multiplier cap at `iteration` (0-based) of a run of `iterations`: cfg.lambda_max_start
+    until cap_rise[0] * iterations, linear to cfg.lambda_max at cap_rise[1] * iterations, then
+    lambda_max (lambda_max throughout when lambda_max_start is None)."""
+    if cfg.lambda_max_start is None:
+        return cfg.lambda_max
+    start, end = (f * iterations for f in cfg.cap_rise)
+    rise = 1.0 if iteration >= end else 0.0 if iteration <= start else (iteration - start) / (end - start)
+    return cfg.lambda_max_start + rise * (cfg.lambda_max - cfg.lambda_max_start)
+
+
 class PIDLagrangian:
     """Vectorised PID Lagrange multipliers for constraint levels `epsilon` [N].
 
@@ -94,9 +105,11 @@ class PIDLagrangian:
         self.lagrange = torch.full((n,), cfg.lambda_init)  # lambda_i
         self.initialized = False
 
-    def update(self, iteration_cost: torch.Tensor) -> torch.Tensor:
-        """Update with each env's mean per-step cost of this iteration [N]; returns lambda [N]."""
+    def update(self, iteration_cost: torch.Tensor, cap: float | None = None) -> torch.Tensor:
+        """Update with each env's mean per-step cost of this iteration [N]; returns lambda [N].
+        `cap`: this iteration's lambda_max (`lambda_cap`), cfg.lambda_max if None."""
         c = self.cfg
+        cap = c.lambda_max if cap is None else cap
         if iteration_cost.shape != self.epsilon.shape:
             raise ConfigError(f"iteration_cost: expected shape {tuple(self.epsilon.shape)}, "
                               f"got {tuple(iteration_cost.shape)}")
@@ -110,12 +123,12 @@ class PIDLagrangian:
         else:
             self.cost = c.cost_ema_alpha * self.cost + (1 - c.cost_ema_alpha) * j_hat
         delta = self.level(self.cost) - self.epsilon
-        self.integral = (self.integral + c.ki * delta).clamp(0.0, c.lambda_max)
+        self.integral = (self.integral + c.ki * delta).clamp(0.0, cap)
         self.delta_p = c.p_ema_alpha * self.delta_p + (1 - c.p_ema_alpha) * delta
         self.cost_d = c.d_ema_alpha * self.cost_d + (1 - c.d_ema_alpha) * self.cost
         derivative = (self.level(self.cost_d) - self.level(self.cost_d_history[0])).clamp(min=0.0)
         self.cost_d_history = torch.cat([self.cost_d_history[1:], self.cost_d[None]])
-        self.lagrange = (c.kp * self.delta_p + self.integral + c.kd * derivative).clamp(0.0, c.lambda_max)
+        self.lagrange = (c.kp * self.delta_p + self.integral + c.kd * derivative).clamp(0.0, cap)
         return self.lagrange
 
     def violation(self) -> torch.Tensor:

@@ -20,7 +20,7 @@ from quietpaw.config import ConfigError
 from quietpaw.learn.actor_critic import ActorCritic
 from quietpaw.learn.conditioning import CONDITIONINGS
 from quietpaw.learn.config import DEVICE, TrainConfig
-from quietpaw.learn.lagrange import PIDLagrangian
+from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
 from quietpaw.learn.methods import get_method
 from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
 from quietpaw.learn.storage import RolloutStorage, bootstrap
@@ -141,10 +141,12 @@ class Trainer:
         slope = self.cfg.env.cost.level_slope(self.lagrange.cost.double().numpy())
         return torch.from_numpy(slope).float().expand(self.cfg.num_envs)
 
-    def update_lagrange(self, env_cost: torch.Tensor) -> torch.Tensor:
-        """One PID step on each env's mean per-step cost [N] (their mean, if shared); lambda_i [N]."""
+    def update_lagrange(self, env_cost: torch.Tensor, iteration: int) -> torch.Tensor:
+        """One PID step on each env's mean per-step cost [N] (their mean, if shared), under the
+        cap's schedule at `iteration`; lambda_i [N]."""
         if self.lagrange is not None:
-            self.lagrange.update(env_cost.mean(0, keepdim=True) if self.method.shared_lagrange else env_cost)
+            cap = lambda_cap(self.cfg.lagrange, iteration, self.cfg.iterations)
+            self.lagrange.update(env_cost.mean(0, keepdim=True) if self.method.shared_lagrange else env_cost, cap)
         return self.current_lagrange()
 
     @torch.inference_mode()
@@ -207,7 +209,7 @@ class Trainer:
         rollout = self.collect()
         t1 = time.perf_counter()
         env_cost = rollout["env_cost"]
-        lagrange = self.update_lagrange(env_cost)
+        lagrange = self.update_lagrange(env_cost, iteration)
         losses = self.ppo.update(self.storage, lagrange.to(self.device), self.generator,
                                  self.cost_scale().to(self.device))
         t2 = time.perf_counter()
