@@ -6,8 +6,9 @@ simulators are: MuJoCo underneath, paced to wall-clock time. Run by tests/test_s
 
 (the options' times: s since the first command; SIGTERM ends it early)
 
-It publishes rt/lowstate at 100 Hz (REPORT.json.ready appears at the first one) (CRC by the SDK), executes rt/lowcmd whose CRC the SDK accepts (counting
-the others), answers the motion switcher's CheckMode as already released, and writes a report on exit.
+It publishes rt/lowstate at 100 Hz (CRC by the SDK; REPORT.json.ready appears at the first one),
+executes rt/lowcmd whose CRC the SDK accepts (counting the others), answers the motion switcher's
+CheckMode as already released, and writes a report on exit.
 """
 
 import json
