@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
+from quietpaw.policy.checkpoint import load_checkpoint, save_checkpoint
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the unsafe policies the tests build too
 from unsafe_policies import huge_output_onnx, swap_joint_terms  # noqa: E402

@@ -20,8 +20,8 @@ import torch
 
 from quietpaw.cli import run_script
 from quietpaw.config import from_dict
-from quietpaw.learn.checkpoint import load_checkpoint
-from quietpaw.learn.config import TrainConfig
+from quietpaw.policy.checkpoint import load_checkpoint
+from quietpaw.policy.config import TrainConfig
 from quietpaw.learn.ppo_lagrangian import standardize
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.env import Go2Env

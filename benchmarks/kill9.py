@@ -41,7 +41,7 @@ def completed(run: Path) -> list[int]:
 
 def unreadable(run: Path) -> list[str]:
     """Run files that exist but cannot be read."""
-    from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint
+    from quietpaw.policy.checkpoint import CheckpointError, load_checkpoint
 
     bad = []
     for name in ("last.pt", "best.pt"):
@@ -59,7 +59,7 @@ def unreadable(run: Path) -> list[str]:
 
 
 def checkpoint_iteration(run: Path) -> int:
-    from quietpaw.learn.checkpoint import load_checkpoint
+    from quietpaw.policy.checkpoint import load_checkpoint
 
     return int(load_checkpoint(run / "last.pt")["iteration"]) if (run / "last.pt").exists() else 0
 

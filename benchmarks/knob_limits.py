@@ -34,7 +34,7 @@ import torch
 
 from quietpaw.cli import run_script
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.load import load_policy
 from quietpaw.task import cost as cost_mod
 from quietpaw.task.curriculum import gait_term_scales
 from quietpaw.task.env import Go2Env

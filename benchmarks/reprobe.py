@@ -20,8 +20,8 @@ from pathlib import Path
 from quietpaw.cli import run_script
 from quietpaw.config import atomic_write_bytes
 from quietpaw.evaluate.probe import probe
-from quietpaw.learn.config import ProbeConfig
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.config import ProbeConfig
+from quietpaw.policy.load import load_policy
 from quietpaw.outputs import Output, check_outputs
 
 SHOWN = ("probe_knob_mjx_db", "probe_knob_cone_db", "probe_quiet_db_a", "probe_quiet_tracking_error",

@@ -16,8 +16,8 @@ def standing_policy(tmp_path_factory):
     commands the default pose whatever it sees, so the physics alone decides what happens.
     Trained once per test run (its run directory beside it, ../run); tests that change it work on a copy."""
     from quietpaw.deploy.export import export_policy
-    from quietpaw.learn.config import NetworkConfig, make_train_config
-    from quietpaw.learn.policy import load_policy
+    from quietpaw.policy.config import NetworkConfig, make_train_config
+    from quietpaw.policy.load import load_policy
     from quietpaw.learn.runner import Runner
 
     root = tmp_path_factory.mktemp("s2s")

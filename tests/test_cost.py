@@ -227,7 +227,7 @@ def test_bad_constants_are_refused_naming_the_value(field, value):
 
 
 def test_the_pid_error_is_in_normalized_db_units():
-    from quietpaw.learn.config import LagrangeConfig
+    from quietpaw.policy.config import LagrangeConfig
     from quietpaw.learn.lagrange import PIDLagrangian
 
     cfg = cost_mod.CostConfig(delta_l_db=20.0)

@@ -25,7 +25,7 @@ from quietpaw.demo.results import TABLE_COLUMNS
 from quietpaw.demo.runner import DemoConfig, run_demo
 from quietpaw.demo.verify import verify_demo_output, video_frames
 from quietpaw.demo.video_file import video_format, write_video
-from quietpaw.learn.config import NetworkConfig, make_train_config
+from quietpaw.policy.config import NetworkConfig, make_train_config
 from quietpaw.learn.runner import Runner
 from quietpaw.task import commands as C
 

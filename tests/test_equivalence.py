@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from quietpaw.learn.config import make_train_config
+from quietpaw.policy.config import make_train_config
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.env import Go2Env
 

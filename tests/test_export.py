@@ -15,8 +15,8 @@ from quietpaw.deploy import export as export_mod
 from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured,
                                      load_exported, projected_gravity)
 from quietpaw.deploy.export import export_policy, export_run, random_observations
-from quietpaw.learn.config import NetworkConfig, make_train_config
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.sim import go2
 from quietpaw.task.env import Go2Env

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from quietpaw.config import ConfigError
-from quietpaw.learn.config import LagrangeConfig
+from quietpaw.policy.config import LagrangeConfig
 from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
 
 

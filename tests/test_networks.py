@@ -3,10 +3,10 @@
 import pytest
 import torch
 
-from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.conditioning import CONDITIONINGS
-from quietpaw.learn.config import NetworkConfig
-from quietpaw.learn.networks import Actor, ObservationNormalizer, SuccessorFeatureCritic
+from quietpaw.policy.actor_critic import ActorCritic
+from quietpaw.policy.conditioning import CONDITIONINGS
+from quietpaw.policy.config import NetworkConfig
+from quietpaw.policy.networks import Actor, ObservationNormalizer, SuccessorFeatureCritic
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
 

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from quietpaw.deploy.contract import SCHEMA_PATH, TERM_SIZES
-from quietpaw.learn.methods import METHODS
+from quietpaw.policy.methods import METHODS
 from quietpaw.sim.go2 import JOINT_NAMES
 from quietpaw.task import cost
 

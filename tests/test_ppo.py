@@ -5,9 +5,9 @@ import math
 import pytest
 import torch
 
-from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.conditioning import CONDITIONINGS
-from quietpaw.learn.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
+from quietpaw.policy.actor_critic import ActorCritic
+from quietpaw.policy.conditioning import CONDITIONINGS
+from quietpaw.policy.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
 from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
 from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_variance
 from quietpaw.learn.trainer import Trainer
@@ -74,7 +74,7 @@ def test_the_trainer_scales_cost_advantages_by_its_own_smoothed_cost():
 
 def test_a_config_saved_before_the_level_gradient_loads_as_it_was_trained():
     from quietpaw.config import from_dict, to_dict
-    from quietpaw.learn.config import TrainConfig
+    from quietpaw.policy.config import TrainConfig
 
     saved = to_dict(make_train_config("cncp"))
     assert saved["lagrange"].pop("level_gradient") is True  # new runs have it

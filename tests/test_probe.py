@@ -7,8 +7,8 @@ import os
 import pytest
 
 from quietpaw.evaluate.probe import GATE_PENALTY, GATES, probe
-from quietpaw.learn.config import ProbeConfig
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.config import ProbeConfig
+from quietpaw.policy.load import load_policy
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "cncp-flat", "policy.pt")
 CFG = ProbeConfig(epsilons=(0.0, 1.0), speeds=(1.0,), duration_s=6.0, settle_s=2.0)

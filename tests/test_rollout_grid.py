@@ -22,10 +22,10 @@ from quietpaw.evaluate.rollout_grid import (
     plan_run,
     plan_runs,
 )
-from quietpaw.learn.checkpoint import load_checkpoint, save_checkpoint
-from quietpaw.learn.config import NetworkConfig, make_train_config
-from quietpaw.learn.methods import METHODS
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.checkpoint import load_checkpoint, save_checkpoint
+from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.methods import METHODS
+from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from quietpaw.cli import main
-from quietpaw.learn.checkpoint import load_checkpoint
-from quietpaw.learn.config import NetworkConfig, make_train_config
+from quietpaw.policy.checkpoint import load_checkpoint
+from quietpaw.policy.config import NetworkConfig, make_train_config
 from quietpaw.learn.runner import COLUMNS, Runner
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)

@@ -15,9 +15,9 @@ import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError, from_dict, load_json, to_dict
-from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from quietpaw.learn.config import NetworkConfig, TrainConfig, make_train_config
-from quietpaw.learn.policy import load_policy
+from quietpaw.policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from quietpaw.policy.config import NetworkConfig, TrainConfig, make_train_config
+from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock, read_metrics
 from quietpaw.learn.trainer import METRICS, learner_device
 from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale, gait_term_scales
@@ -249,7 +249,7 @@ def test_cuda_asked_for_without_one_is_a_one_line_error(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_method_table_and_the_train_command_import_without_torch():
-    code = ("import sys, quietpaw.learn.methods, quietpaw.learn.config, quietpaw.cli.train; "
+    code = ("import sys, quietpaw.policy.methods, quietpaw.policy.config, quietpaw.cli.train; "
             "assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -349,7 +349,7 @@ def test_run_files_get_the_users_umask(tmp_path, umask):
 
 @pytest.mark.slow
 def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts(tmp_path):
-    from quietpaw.learn.config import ProbeConfig
+    from quietpaw.policy.config import ProbeConfig
 
     probe = ProbeConfig(epsilons=(0.0, 1.0), speeds=(1.0,), duration_s=1.0, settle_s=0.4)
     run_dir = tmp_path / "run"

@@ -16,8 +16,8 @@ import pytest
 import ray
 
 from quietpaw.cli import main
-from quietpaw.learn.checkpoint import load_checkpoint
-from quietpaw.learn.methods import MORL_COST_WEIGHTS
+from quietpaw.policy.checkpoint import load_checkpoint
+from quietpaw.policy.methods import MORL_COST_WEIGHTS
 from quietpaw.learn.runner import RunLock
 from quietpaw.sweep.plan import make_plan, save_plan
 

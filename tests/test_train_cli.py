@@ -10,12 +10,12 @@ import time
 import pytest
 
 from quietpaw.cli import build_parser, main
-from quietpaw.cli.overrides import FLAGS, apply_overrides
+from quietpaw.policy.overrides import FLAGS, apply_overrides
 from quietpaw.cli.train import train_config
 from quietpaw.config import ConfigError, flatten, load_json, save_json, to_dict
 from quietpaw.demo.gl import unavailable_reason
-from quietpaw.learn.checkpoint import load_checkpoint
-from quietpaw.learn.config import make_train_config
+from quietpaw.policy.checkpoint import load_checkpoint
+from quietpaw.policy.config import make_train_config
 from quietpaw.learn.loggers import check_logger, wandb_mode
 
 GL_REASON = unavailable_reason()

@@ -13,6 +13,8 @@ import os
 import sys
 from collections.abc import Callable
 
+from quietpaw.errors import one_line
+
 # Subcommand modules, in the order `quietpaw --help` lists them.
 COMMANDS = ("train", "sweep", "eval", "report", "curves", "play", "demo", "export", "sim2sim", "deploy", "audio",
             "calibrate", "calibrate_surface", "bench")
@@ -75,11 +77,6 @@ def run(argv: list[str] | None = None) -> int:
         print(f"quietpaw {args.command}: unexpected error: {type(exc).__name__}: {one_line(exc)} (set "
               f"QUIETPAW_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
-
-
-def one_line(exc: BaseException) -> str:
-    """The exception's message on one line (OSError's own form names the errno and the path)."""
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def run_script(script_main: Callable[[], int | None], name: str) -> None:

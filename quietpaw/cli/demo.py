@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     from quietpaw.demo.clip import ClipConfig
     from quietpaw.demo.runner import OUTPUT_NAMES, DemoConfig, run_demo
-    from quietpaw.learn.policy import policy_home
+    from quietpaw.policy.load import policy_home
     from quietpaw.outputs import Output, check_outputs
 
     if args.torch_threads < 1:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from quietpaw.cli.grid_args import add_grid_arguments
 from quietpaw.learn.loggers import LOGGERS
-from quietpaw.learn.methods import METHODS
+from quietpaw.policy.methods import METHODS
 
 
 def register(subparsers) -> None:

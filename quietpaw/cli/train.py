@@ -1,7 +1,7 @@
 """`quietpaw train`: train CNCP or a baseline (paper Sec. III-D, IV-A) into a run directory.
 
 The config is the preset's (or a saved one's, `--config`), then the top-level flags below, then the dotted
-overrides of every nested field (`quietpaw.cli.overrides`).
+overrides of every nested field (`quietpaw.policy.overrides`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import json
 import sys
 
 from quietpaw.learn.loggers import LOGGERS
-from quietpaw.learn.methods import METHODS
+from quietpaw.policy.methods import METHODS
 
 # Options that define a run; with --resume, any of them given must match the saved config.
 DEFINING = ("method", "terrain", "seed", "epsilon", "cost_weight", "num_envs", "preset")
@@ -26,8 +26,8 @@ class _Help(argparse.Action):
     before it)."""
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        from quietpaw.cli.overrides import print_help
-        from quietpaw.learn.config import make_train_config
+        from quietpaw.policy.overrides import print_help
+        from quietpaw.policy.config import make_train_config
 
         parser.print_help()
         print("\nConfig overrides: every nested field of the training config, applied last "
@@ -157,10 +157,10 @@ def train_config(args: argparse.Namespace):
     flags given, then the overrides."""
     import dataclasses
 
-    from quietpaw.cli.overrides import apply_overrides
+    from quietpaw.policy.overrides import apply_overrides
     from quietpaw.config import ConfigError, from_dict, load_json
-    from quietpaw.learn.checkpoint import load_checkpoint
-    from quietpaw.learn.config import TrainConfig, make_train_config
+    from quietpaw.policy.checkpoint import load_checkpoint
+    from quietpaw.policy.config import TrainConfig, make_train_config
 
     given = {field: getattr(args, flag) for flag, field in FIELDS.items() if getattr(args, flag) is not None}
     if args.init_from:
@@ -191,7 +191,7 @@ def compact(cfg) -> str:
     """The config on one line: its top-level fields, then the nested ones that differ from TrainConfig's
     defaults, as name=value."""
     from quietpaw.config import flatten, to_dict
-    from quietpaw.learn.config import TrainConfig
+    from quietpaw.policy.config import TrainConfig
 
     values, defaults = flatten(to_dict(cfg)), flatten(to_dict(TrainConfig()))
     shown = [k for k in values if "." not in k] + [k for k in values if "." in k and values[k] != defaults.get(k)]

@@ -22,7 +22,7 @@ import torch
 
 from quietpaw.audio.synth import ContactLog, empty_log_arrays, get_surface, level_timeline, step_log_arrays
 from quietpaw.config import ConfigError
-from quietpaw.learn.policy import LoadedPolicy
+from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 from quietpaw.task.kinematics import quat_rotate_inverse

@@ -21,7 +21,7 @@ from quietpaw.config import ConfigError, from_dict
 from quietpaw.demo import SHIPPED_POLICY
 from quietpaw.deploy.contract import JSON_FILE, ContractError, ExportedPolicy, PolicyContract, load_exported
 from quietpaw.deploy.export import env_contract
-from quietpaw.learn.policy import LoadedPolicy, load_policy
+from quietpaw.policy.load import LoadedPolicy, load_policy
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.observations import ACTOR_TERMS

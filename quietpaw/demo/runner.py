@@ -38,7 +38,7 @@ from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.task.cost import measured_with
-from quietpaw.learn.policy import LoadedPolicy
+from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.config import EnvConfig
 
 VIDEO_EPSILONS = (1.0, 0.0)  # the clips, in this order: unconstrained, then quietest

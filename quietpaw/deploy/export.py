@@ -26,7 +26,7 @@ from torch import nn
 from quietpaw.config import atomic_write_bytes, save_json, to_dict
 from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractError, load_exported,
                                      validate_metadata)
-from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
+from quietpaw.policy.load import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.outputs import Output, check_outputs
 from quietpaw.sim import go2
 from quietpaw.task import gait

@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid, run_epsilons
-from quietpaw.learn.config import ProbeConfig
-from quietpaw.learn.policy import LoadedPolicy
+from quietpaw.policy.config import ProbeConfig
+from quietpaw.policy.load import LoadedPolicy
 
 GATE_PENALTY = 100.0  # dB of knob a failed gate costs in the score: more than any knob is wide
 GATES = ("probe_gate_falls", "probe_gate_tracking", "probe_gate_monotone")

@@ -27,7 +27,7 @@ from quietpaw.evaluate.pareto import (
     sparsity_pgmorl,
     sparsity_std,
 )
-from quietpaw.learn.methods import METHODS
+from quietpaw.policy.methods import METHODS
 
 CONDITIONED = tuple(m.name for m in METHODS.values() if m.conditioned)  # the methods of Table II and Fig. 3
 TERRAINS = {"flat": "Even", "rough": "Rough"}  # terrain key -> Table I column
@@ -49,7 +49,7 @@ class EvalRow:
     """
 
     run: str  # run directory name
-    method: str  # a key of `learn.methods.METHODS`
+    method: str  # a key of `policy.methods.METHODS`
     seed: int
     terrain: str  # a key of TERRAINS
     epsilon: float  # noise constraint in [0, 1]; NaN for PPO

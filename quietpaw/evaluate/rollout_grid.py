@@ -28,7 +28,7 @@ import torch
 from quietpaw.audio.synth import ContactLog, db_proxy, empty_log_arrays, get_surface, step_log_arrays
 from quietpaw.config import ConfigError, save_csv, save_json, to_dict
 from quietpaw.evaluate.report import CSV_NAME
-from quietpaw.learn.policy import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
+from quietpaw.policy.load import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import TerrainConfig, check_kind
 from quietpaw.task.config import EnvConfig

@@ -1,1 +1,1 @@
-"""Learning (paper Sec. III-B..D): networks, PID Lagrange multipliers, rollout storage, PPO-Lagrangian."""
+"""The training loop (paper Alg. 1, Sec. III-D): runner, trainer, PID Lagrange multipliers, storage, PPO-Lagrangian."""

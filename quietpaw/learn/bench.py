@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from quietpaw.learn.config import make_train_config
-from quietpaw.learn.methods import get_method
+from quietpaw.policy.config import make_train_config
+from quietpaw.policy.methods import get_method
 
 
 def bench_train(num_envs: int = 1024, iterations: int = 3, method: str = "cncp", preset: str = "cpu",

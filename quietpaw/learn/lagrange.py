@@ -63,7 +63,7 @@ from collections.abc import Callable
 import torch
 
 from quietpaw.config import ConfigError
-from quietpaw.learn.config import LagrangeConfig
+from quietpaw.policy.config import LagrangeConfig
 
 
 def identity_level(cost: torch.Tensor) -> torch.Tensor:

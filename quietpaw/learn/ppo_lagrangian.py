@@ -37,8 +37,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.config import PPOConfig
+from quietpaw.policy.actor_critic import ActorCritic
+from quietpaw.policy.config import PPOConfig
 from quietpaw.learn.storage import RolloutStorage, explained_variance
 
 # What `update` reports (means over minibatches, then the diagnostics), in metrics.csv order.

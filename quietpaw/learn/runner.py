@@ -52,8 +52,8 @@ import numpy as np
 
 from quietpaw.config import (TEMP_SUFFIX, ConfigError, atomic_write_bytes, flatten, from_dict, load_json, save_json,
                              to_dict, writing)
-from quietpaw.learn.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
-from quietpaw.learn.config import TrainConfig
+from quietpaw.policy.checkpoint import CheckpointError, load_checkpoint, load_state, save_checkpoint
+from quietpaw.policy.config import TrainConfig
 from quietpaw.learn.loggers import TENSORBOARD_DIR, WANDB_DIR, Logger, make_logger
 from quietpaw.learn.trainer import METRICS, Trainer
 from quietpaw.learn.videos import VIDEO_DIR, ClipDone, ClipWorker, VideoConfig
@@ -409,7 +409,7 @@ class Runner:
 
     def _policy(self, iteration: int, cpu_copy: bool = False):
         """The current policy as a `LoadedPolicy` (the trainer's own modules, or a CPU copy of them)."""
-        from quietpaw.learn.policy import LoadedPolicy, PolicyModule
+        from quietpaw.policy.load import LoadedPolicy, PolicyModule
 
         trainer, env = self.trainer, self.env
         model = trainer.model

@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING, Protocol
 import torch
 
 from quietpaw.config import ConfigError
-from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.conditioning import CONDITIONINGS
-from quietpaw.learn.config import DEVICE, TrainConfig
+from quietpaw.policy.actor_critic import ActorCritic
+from quietpaw.policy.conditioning import CONDITIONINGS
+from quietpaw.policy.config import DEVICE, TrainConfig
 from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
-from quietpaw.learn.methods import get_method
+from quietpaw.policy.methods import get_method
 from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
 from quietpaw.learn.storage import RolloutStorage, bootstrap
 from quietpaw.task.curriculum import gait_reward_scale, gait_term_scales

@@ -25,7 +25,7 @@ from quietpaw.config import ConfigError
 from quietpaw.demo.clip import ClipConfig, record_clips
 from quietpaw.demo.render import RenderConfig, recording_frames
 from quietpaw.demo.video_file import gif_bytes, write_video
-from quietpaw.learn.policy import LoadedPolicy
+from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.cost import measured_with
 
 VIDEO_DIR = "videos"  # inside the run directory

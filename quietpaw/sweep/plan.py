@@ -17,12 +17,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quietpaw.cli.overrides import apply_overrides
+from quietpaw.policy.overrides import apply_overrides
 from quietpaw.cli.train import default_run_dir
 from quietpaw.config import ConfigError, from_dict, load_json, save_json
 from quietpaw.evaluate.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS, GridConfig
-from quietpaw.learn.config import TrainConfig, make_train_config
-from quietpaw.learn.methods import METHODS, MORL_COST_WEIGHTS
+from quietpaw.policy.config import TrainConfig, make_train_config
+from quietpaw.policy.methods import METHODS, MORL_COST_WEIGHTS
 
 PLAN_FILE = "sweep.json"  # ROOT/sweep.json: the plan of the last sweep started in ROOT
 TERRAINS = {"flat": ("flat",), "rough": ("rough",), "both": ("flat", "rough")}  # --terrain -> grounds
@@ -34,7 +34,7 @@ class PlannedRun:
     `quietpaw train` gives it by default (`quietpaw.cli.train.default_run_dir`)."""
 
     name: str
-    method: str  # a key of `learn.methods.METHODS`
+    method: str  # a key of `policy.methods.METHODS`
     terrain: str  # "flat" or "rough"
     seed: int
     epsilon: float | None = None  # saferl: its constraint level
@@ -90,7 +90,7 @@ def make_plan(terrain: str = "both", seeds: int = 3, methods: Sequence[str] = tu
               evaluation: EvalSettings | None = None, **shared) -> SweepPlan:
     """The grid for `terrain` ("flat", "rough" or "both"), seeds 0..seeds-1 and `methods` (in METHODS order).
     `morl_weights`: the Oracle MORL cost weights, one per epsilon of `evaluation` (default, for the
-    8 epsilons of SPEC Sec. 4: `learn.methods.MORL_COST_WEIGHTS`).
+    8 epsilons of SPEC Sec. 4: `policy.methods.MORL_COST_WEIGHTS`).
     `shared`: the other `SweepPlan` fields (num_envs, checkpoint_interval, ..., overrides, logger)."""
     if terrain not in TERRAINS:
         raise ConfigError(f"terrain {terrain!r}: expected one of {list(TERRAINS)}")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from quietpaw.config import load_json, save_json, to_dict
 from quietpaw.evaluate.report import TERRAINS
-from quietpaw.learn.methods import METHODS
+from quietpaw.policy.methods import METHODS
 from quietpaw.sweep.plan import SweepPlan
 from quietpaw.sweep.status import checkpoint_iteration, failure_reason, finished
 

@@ -57,7 +57,7 @@ def lock_holder(run_dir: Path) -> str | None:
 
 def checkpoint_iteration(run_dir: Path) -> int | None:
     """The iteration of RUN/last.pt, None without one; CheckpointError when it is unreadable."""
-    from quietpaw.learn.checkpoint import load_checkpoint
+    from quietpaw.policy.checkpoint import load_checkpoint
 
     path = run_dir / "last.pt"
     return int(load_checkpoint(path)["iteration"]) if path.is_file() else None
@@ -97,7 +97,7 @@ def failure_reason(run_dir: Path) -> str | None:
 
 def run_status(run_dir: Path, iterations: int) -> RunStatus:
     """The state of the run in `run_dir`, planned to `iterations` (module docstring)."""
-    from quietpaw.learn.checkpoint import CheckpointError
+    from quietpaw.policy.checkpoint import CheckpointError
 
     iteration, wall_s = metrics_progress(run_dir)
     note = ""

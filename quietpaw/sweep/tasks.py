@@ -20,9 +20,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quietpaw.cli import one_line
 from quietpaw.config import ConfigError, flatten, from_dict, load_json, to_dict
-from quietpaw.learn.config import TrainConfig
+from quietpaw.errors import one_line
+from quietpaw.policy.config import TrainConfig
 from quietpaw.sweep.plan import PlannedRun, SweepPlan, resources, save_plan
 from quietpaw.sweep.results import ReportOutcome, report_terrain
 from quietpaw.sweep.status import checkpoint_iteration, clear_failure, finished, record_failure

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from quietpaw.config import ConfigError
-from quietpaw.learn.methods import METHODS, get_method
+from quietpaw.policy.methods import METHODS, get_method
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.curriculum import CurriculumConfig
 from quietpaw.task.rewards import RewardConfig
@@ -214,7 +214,7 @@ class TrainConfig:
     runs with `make_train_config`, which applies a preset (`cpu` or `paper`).
     """
 
-    method: str = "cncp"  # a key of `learn.methods.METHODS`
+    method: str = "cncp"  # a key of `policy.methods.METHODS`
     seed: int = 0
     num_envs: int = 1024  # parallel environments N
     iterations: int = 1500  # PPO iterations (each num_envs * ppo.num_steps samples)

@@ -10,12 +10,12 @@ import torch
 from torch import nn
 
 from quietpaw.config import ConfigError, from_dict
-from quietpaw.learn.actor_critic import ActorCritic
-from quietpaw.learn.checkpoint import load_checkpoint, load_state
-from quietpaw.learn.conditioning import CONDITIONINGS, Conditioning
-from quietpaw.learn.config import TrainConfig
-from quietpaw.learn.methods import Method, get_method
-from quietpaw.learn.networks import Actor, ObservationNormalizer
+from quietpaw.policy.actor_critic import ActorCritic
+from quietpaw.policy.checkpoint import load_checkpoint, load_state
+from quietpaw.policy.conditioning import CONDITIONINGS, Conditioning
+from quietpaw.policy.config import TrainConfig
+from quietpaw.policy.methods import Method, get_method
+from quietpaw.policy.networks import Actor, ObservationNormalizer
 
 
 class PolicyModule(nn.Module):
@@ -49,7 +49,7 @@ class LoadedPolicy:
 
     @property
     def conditioning(self) -> Conditioning:
-        """How epsilon enters the actor (the method's `learn.conditioning` entry)."""
+        """How epsilon enters the actor (the method's `policy.conditioning` entry)."""
         return self.module.conditioning
 
     @property

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from quietpaw.learn.config import NetworkConfig
-from quietpaw.learn.networks import MLPCritic, SuccessorFeatureCritic
+from quietpaw.policy.config import NetworkConfig
+from quietpaw.policy.networks import MLPCritic, SuccessorFeatureCritic
 
 
 def append_epsilon(x: torch.Tensor, epsilon: torch.Tensor, copies: int) -> torch.Tensor:

@@ -1,6 +1,6 @@
 """The trained methods as data (paper Sec. III-D and IV-A baselines): CNCP, CONC, R&C, SafeRL, MORL, PPO.
 
-A method fixes how epsilon conditions the networks (a `learn.conditioning` name), whether PID
+A method fixes how epsilon conditions the networks (a `policy.conditioning` name), whether PID
 Lagrange multipliers constrain the cost, how epsilon is assigned to the N environments, whether
 the cost is folded into the reward (MORL's r - w c) and how reports name it. This module
 imports no torch, so the command line and the report read the table cheaply; adding a method
@@ -27,7 +27,7 @@ MORL_COST_WEIGHTS = (0.004, 0.008, 0.016, 0.032, 0.064, 0.128, 0.256, 0.512)
 class Method:
     name: str  # the key in configs, eval.csv and run names
     label: str  # display name in reports and plots
-    conditioning: str  # a key of `learn.conditioning.CONDITIONINGS`
+    conditioning: str  # a key of `policy.conditioning.CONDITIONINGS`
     constrained: bool  # PID Lagrange multipliers; otherwise lambda = 0
     shared_lagrange: bool  # one multiplier on the mean cost of all envs (one epsilon), else one per env
     # uniform: eps_i spread over [0, 1] (conditioned); fixed: the run's own `epsilon`; none: no epsilon

@@ -9,9 +9,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from quietpaw.learn.conditioning import Conditioning
-from quietpaw.learn.config import NetworkConfig
-from quietpaw.learn.networks import Actor, ObservationNormalizer
+from quietpaw.policy.conditioning import Conditioning
+from quietpaw.policy.config import NetworkConfig
+from quietpaw.policy.networks import Actor, ObservationNormalizer
 
 
 class ActorCritic(nn.Module):

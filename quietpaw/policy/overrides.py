@@ -20,7 +20,7 @@ import typing
 from collections.abc import Iterable, Sequence
 
 from quietpaw.config import ConfigError
-from quietpaw.learn.config import TrainConfig
+from quietpaw.policy.config import TrainConfig
 
 PROG = "quietpaw train"
 

@@ -1,0 +1,1 @@
+"""The policy model (paper Sec. III-B..D): training config, methods, networks, conditioning, checkpoints, loading."""
