@@ -178,7 +178,7 @@ def test_a_config_saved_before_fall_cost_moved_starts_a_run_with_flags_and_overr
     (["--method", "cncp", "--checkpoint-interval", "5"], ["did you mean --checkpoint-every?"]),
     (["--method", "cncp", "--lagrange.kp", "abc"], ["--lagrange.kp", "'abc'", "expected FLOAT"]),
     (["--method", "cncp", "--ppo.schedule", "cosine"], ["--ppo.schedule 'cosine'", "['adaptive', 'fixed']"]),
-    (["--method", "cncp", "--lagrange.kp", "-1"], ["lagrange.kp = -1.0: expected a number in [0.0, inf]"]),
+    (["--method", "cncp", "--lagrange.kp", "-1"], ["lagrange.kp = -1.0: expected a number >= 0"]),
     (["--method", "cncp", "--env.randomization.enabled", "no"], ["unexpected value(s) no", "--x.no-y"]),
     (["--method", "cncp", "--resume", "--ppo.clip", "0.1"], ["--resume", "--ppo.clip would change it"]),
     (["--method", "cncp", "--config", "nowhere.json"], ["--config nowhere.json: No such file or directory"]),

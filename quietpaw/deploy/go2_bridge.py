@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import enum
 import json
-import math
 import os
 import queue
 import signal
@@ -49,6 +48,7 @@ from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPol
 from quietpaw.deploy.governor import GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.deploy.safety import JointCommand, RateLimit, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+from quietpaw.validate import at_least, in_range, integer, positive
 
 if TYPE_CHECKING:
     from quietpaw.audio.live_mic import LiveMic
@@ -105,25 +105,19 @@ class BridgeConfig:
     preflight: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.domain_id, int) and 0 <= self.domain_id <= MAX_DOMAIN_ID):
-            raise ConfigError(f"domain_id = {self.domain_id}: expected a DDS domain in 0..{MAX_DOMAIN_ID} (the Go2 "
-                              f"uses 0; above {MAX_DOMAIN_ID} DDS's unicast ports pass 65535)")
+        integer("domain_id", self.domain_id, 0, MAX_DOMAIN_ID, f"a DDS domain in 0..{MAX_DOMAIN_ID} (the Go2 uses 0; "
+                f"above {MAX_DOMAIN_ID} DDS's unicast ports pass 65535)")
         for name in ("vx", "vy", "yaw_rate"):
             limit, ceiling = getattr(self, f"max_{name}"), COMMAND_LIMITS[name]
-            if not 0 < limit <= ceiling:
-                raise ConfigError(f"max_{name} = {limit}: expected a limit in (0, {ceiling:g}] (the training "
-                                  f"command range)")
-            if not (math.isfinite(getattr(self, name)) and abs(getattr(self, name)) <= limit):
-                raise ConfigError(f"{name} = {getattr(self, name)}: expected a number within +-{limit} (max_{name})")
-        if self.duration_s is not None and not 0 < self.duration_s < math.inf:
-            raise ConfigError(f"duration_s = {self.duration_s}: expected a time > 0 s, or None (until Ctrl-C)")
-        if not 0 < self.epsilon_step <= 1:
-            raise ConfigError(f"epsilon_step = {self.epsilon_step}: expected a step in (0, 1]")
+            in_range(f"max_{name}", limit, 0.0, ceiling, f"a limit in (0, {ceiling:g}] (the training command range)",
+                     open_lo=True)
+            in_range(name, getattr(self, name), -limit, limit, f"a number within +-{limit} (max_{name})")
+        if self.duration_s is not None:
+            positive("duration_s", self.duration_s, "a time > 0 s, or None (until Ctrl-C)")
+        in_range("epsilon_step", self.epsilon_step, 0.0, 1.0, "a step in (0, 1]", open_lo=True)
         for name in ("state_timeout_s", "rpc_timeout_s"):
-            if not 0 < getattr(self, name) < math.inf:
-                raise ConfigError(f"{name} = {getattr(self, name)}: expected a time > 0 s")
-        if not 0 <= self.stand_down_s < math.inf:
-            raise ConfigError(f"stand_down_s = {self.stand_down_s}: expected a time >= 0 s")
+            positive(name, getattr(self, name), "a time > 0 s")
+        at_least("stand_down_s", self.stand_down_s, 0.0, "a time >= 0 s")
         if self.governor is not None and self.epsilon is not None:
             raise ConfigError("a dB target sets epsilon itself: give no start epsilon with it")
         if self.floor_calibration is not None and self.governor is None:

@@ -10,12 +10,12 @@ bridge sends dq* = tau_ff = 0, so bounding q* bounds the torque at the measured 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from quietpaw.config import ConfigError
 from quietpaw.deploy.contract import KD_MAX
+from quietpaw.validate import at_least, in_range, positive
 
 
 @dataclass
@@ -50,22 +50,17 @@ class SafetyConfig:
     saturated_s: float = 0.2
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            if not math.isfinite(getattr(self, f.name)):
-                raise ConfigError(f"safety.{f.name} = {getattr(self, f.name)}: expected a finite number")
-        for name in ("ramp_s", "stale_s", "damping_kd", "max_tilt", "max_target_rate", "saturated_s"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"safety.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("stand_s", "joint_margin", "exit_damping_s"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"safety.{name} must be >= 0, got {getattr(self, name)}")
-        if not 0 < self.torque_fraction <= 1:
-            raise ConfigError(f"safety.torque_fraction must lie in (0, 1], got {self.torque_fraction}")
-        if self.damping_kd > KD_MAX:
-            raise ConfigError(f"safety.damping_kd = {self.damping_kd}: expected at most the Go2 bound KD_MAX = "
-                              f"{KD_MAX:g} N m s/rad")
-        if self.max_tilt >= math.pi / 2:
-            raise ConfigError(f"safety.max_tilt must be below pi/2 rad, got {self.max_tilt}")
+        for name in ("ramp_s", "stale_s", "saturated_s"):
+            positive(f"safety.{name}", getattr(self, name), "a time > 0 s")
+        for name in ("stand_s", "exit_damping_s"):
+            at_least(f"safety.{name}", getattr(self, name), 0.0, "a time >= 0 s")
+        at_least("safety.joint_margin", self.joint_margin, 0.0, "a margin >= 0 rad")
+        positive("safety.max_target_rate", self.max_target_rate, "a rate > 0 rad/s")
+        in_range("safety.torque_fraction", self.torque_fraction, 0.0, 1.0, open_lo=True)
+        in_range("safety.damping_kd", self.damping_kd, 0.0, KD_MAX,
+                 f"a gain in (0, {KD_MAX:g}] N m s/rad (the Go2 bound KD_MAX)", open_lo=True)
+        in_range("safety.max_tilt", self.max_tilt, 0.0, math.pi / 2, "a lean in (0, pi/2) rad", open_lo=True,
+                 open_hi=True)
 
 
 @dataclass

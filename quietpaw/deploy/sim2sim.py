@@ -32,6 +32,7 @@ from quietpaw.deploy.governor import Governor, GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
+from quietpaw.validate import at_least, in_range
 
 FEET = go2.FEET
 CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")
@@ -108,22 +109,18 @@ class Sim2SimConfig:
             raise ConfigError("a dB target sets epsilon itself: give no epsilon or epsilon schedule with it")
         if self.floor_calibration is not None and self.governor is None:
             raise ConfigError("a floor calibration is for the governor: give a dB target with it")
-        if not 0 < self.physics_dt < math.inf:  # the whole-multiple rule of Sim2Sim bounds it from above
-            raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step > 0 s")
-        if not 0 < self.duration_s <= MAX_DURATION_S:
-            raise ConfigError(f"duration_s = {self.duration_s} s: expected a time in (0, {MAX_DURATION_S:g}] s")
-        if self.physics_dt < MIN_PHYSICS_DT:
-            raise ConfigError(f"physics_dt = {self.physics_dt} s: expected a physics step of at least "
-                              f"{MIN_PHYSICS_DT:g} s (the full model is stable at 0.002 s)")
-        if not 0 <= self.settle_s < self.duration_s:
-            raise ConfigError(f"need 0 <= settle_s < duration_s, got settle_s {self.settle_s} s, "
-                              f"duration_s {self.duration_s} s")
+        # The whole-multiple rule of Sim2Sim bounds the physics step from above.
+        at_least("physics_dt", self.physics_dt, MIN_PHYSICS_DT,
+                 f"a physics step of at least {MIN_PHYSICS_DT:g} s (the full model is stable at 0.002 s)")
+        in_range("duration_s", self.duration_s, 0.0, MAX_DURATION_S, f"a time in (0, {MAX_DURATION_S:g}] s",
+                 open_lo=True)
+        in_range("settle_s", self.settle_s, 0.0, self.duration_s, f"a time in [0, duration_s = {self.duration_s:g}) s",
+                 open_hi=True)
         commands = [("vx", self.vx), ("vy", self.vy), ("yaw_rate", self.yaw_rate)]
         commands += [("vx", v) for _, v in self.vx_schedule]
-        for name, value in commands:  # what the policies were trained on; NaN fails too
-            if not abs(value) <= COMMAND_LIMITS[name]:
-                raise ConfigError(f"{name} = {value}: expected a command within +-{COMMAND_LIMITS[name]:g} (the "
-                                  f"training command range)")
+        for name, value in commands:  # what the policies were trained on
+            limit = COMMAND_LIMITS[name]
+            in_range(name, value, -limit, limit, f"a command within +-{limit:g} (the training command range)")
 
 
 @dataclass

@@ -34,6 +34,7 @@ from quietpaw.deploy.contract import projected_gravity
 from quietpaw.deploy.safety import tilt
 from quietpaw.deploy.sim2sim import Schedule, parse_schedule
 from quietpaw.sim import go2
+from quietpaw.validate import integer
 
 # Where the sport mode's StandDown puts the legs (rad; hip, thigh, calf per leg): lying on the belly.
 LYING_POSE = np.array([0.0, 1.25, -2.65] * 4)
@@ -73,10 +74,8 @@ class SimRobotConfig:
     trace_every_s: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.state_every, int) and not isinstance(self.state_every, bool) and self.state_every >= 1):
-            raise ConfigError(f"state_every = {self.state_every!r}: expected a whole number >= 1")
-        if not (isinstance(self.lose_answers, int) and self.lose_answers >= 0):
-            raise ConfigError(f"lose_answers = {self.lose_answers!r}: expected a whole number >= 0")
+        integer("state_every", self.state_every, 1, what="a whole number >= 1")
+        integer("lose_answers", self.lose_answers, 0, what="a whole number >= 0")
 
 
 @dataclass

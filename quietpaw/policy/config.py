@@ -9,42 +9,24 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import re
 from dataclasses import dataclass, field
 from typing import Literal
 
-from quietpaw.config import ConfigError
 from quietpaw.policy.methods import METHODS, get_method
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.curriculum import CurriculumConfig
 from quietpaw.task.rewards import RewardConfig
+from quietpaw.validate import at_least, in_range, integer, is_number, one_of, positive, positive_int, require
 
 PRESET_NAMES = ("cpu", "paper")
 DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the learner devices TrainConfig.device accepts
 CPU_HIDDEN = (256, 128, 64)  # MLP widths of the cpu preset: 1.65x the end-to-end samples/s of the paper's
 
 
-def _require(ok: bool, name: str, value: object, expected: str) -> None:
-    if not ok:
-        raise ConfigError(f"{name} = {value!r}: expected {expected}")
-
-
 def _only(flag: str) -> str:
     """'saferl only': the methods whose `flag` is set (for the messages of TrainConfig)."""
     return ", ".join(m.name for m in METHODS.values() if getattr(m, flag)) + " only"
-
-
-def _positive_int(name: str, value: int) -> None:
-    _require(isinstance(value, int) and value > 0, name, value, "a positive integer")
-
-
-def _in_range(name: str, value: float, lo: float, hi: float) -> None:
-    _require(math.isfinite(value) and lo <= value <= hi, name, value, f"a number in [{lo}, {hi}]")
-
-
-def _positive(name: str, value: float) -> None:
-    _require(math.isfinite(value) and value > 0, name, value, "a positive number")
 
 
 @dataclass
@@ -74,19 +56,19 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         for name in ("num_steps", "num_epochs", "num_minibatches"):
-            _positive_int(f"ppo.{name}", getattr(self, name))
-        _in_range("ppo.clip", self.clip, 1e-6, 1.0)
-        _in_range("ppo.gamma", self.gamma, 0.0, 1.0)
-        _in_range("ppo.gae_lambda", self.gae_lambda, 0.0, 1.0)
-        _in_range("ppo.entropy_coef", self.entropy_coef, 0.0, math.inf)
-        _in_range("ppo.fall_cost", self.fall_cost, 0.0, math.inf)
+            positive_int(f"ppo.{name}", getattr(self, name))
+        in_range("ppo.clip", self.clip, 1e-6, 1.0)
+        in_range("ppo.gamma", self.gamma, 0.0, 1.0)
+        in_range("ppo.gae_lambda", self.gae_lambda, 0.0, 1.0)
+        at_least("ppo.entropy_coef", self.entropy_coef, 0.0)
+        at_least("ppo.fall_cost", self.fall_cost, 0.0)
         for name in ("value_coef", "max_grad_norm", "learning_rate", "desired_kl", "init_action_std",
                      "min_learning_rate", "max_learning_rate"):
-            _positive(f"ppo.{name}", getattr(self, name))
-        _require(self.min_learning_rate <= self.learning_rate <= self.max_learning_rate,
-                 "ppo.learning_rate", self.learning_rate,
-                 f"a value in [min_learning_rate, max_learning_rate] = "
-                 f"[{self.min_learning_rate}, {self.max_learning_rate}]")
+            positive(f"ppo.{name}", getattr(self, name))
+        require(self.min_learning_rate <= self.learning_rate <= self.max_learning_rate,
+                "ppo.learning_rate", self.learning_rate,
+                f"a value in [min_learning_rate, max_learning_rate] = "
+                f"[{self.min_learning_rate}, {self.max_learning_rate}]")
 
 
 @dataclass
@@ -118,21 +100,21 @@ class LagrangeConfig:
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "lambda_init"):
-            _in_range(f"lagrange.{name}", getattr(self, name), 0.0, math.inf)
-        _positive_int("lagrange.d_delay", self.d_delay)
+            at_least(f"lagrange.{name}", getattr(self, name), 0.0)
+        positive_int("lagrange.d_delay", self.d_delay)
         for name in ("p_ema_alpha", "d_ema_alpha", "cost_ema_alpha"):
-            _in_range(f"lagrange.{name}", getattr(self, name), 0.0, 0.999999)
-        _positive("lagrange.lambda_max", self.lambda_max)
+            in_range(f"lagrange.{name}", getattr(self, name), 0.0, 0.999999)
+        positive("lagrange.lambda_max", self.lambda_max)
         if self.lambda_max_start is not None:
-            _positive("lagrange.lambda_max_start", self.lambda_max_start)
-            _require(self.lambda_max_start <= self.lambda_max, "lagrange.lambda_max_start", self.lambda_max_start,
-                     f"at most lambda_max = {self.lambda_max} (the cap rises to it)")
+            positive("lagrange.lambda_max_start", self.lambda_max_start)
+            require(self.lambda_max_start <= self.lambda_max, "lagrange.lambda_max_start", self.lambda_max_start,
+                    f"at most lambda_max = {self.lambda_max} (the cap rises to it)")
         self.cap_rise = tuple(self.cap_rise)  # type: ignore[assignment]
-        _require(len(self.cap_rise) == 2 and 0.0 <= self.cap_rise[0] <= self.cap_rise[1] <= 1.0, "lagrange.cap_rise",
-                 self.cap_rise, "two fractions of the run, 0 <= start <= end <= 1")
+        require(len(self.cap_rise) == 2 and 0.0 <= self.cap_rise[0] <= self.cap_rise[1] <= 1.0, "lagrange.cap_rise",
+                self.cap_rise, "two fractions of the run, 0 <= start <= end <= 1")
         cap0 = self.lambda_max if self.lambda_max_start is None else self.lambda_max_start
-        _require(self.lambda_init <= cap0, "lagrange.lambda_init", self.lambda_init,
-                 f"at most the starting cap = {cap0}")
+        require(self.lambda_init <= cap0, "lagrange.lambda_init", self.lambda_init,
+                f"at most the starting cap = {cap0}")
 
     @staticmethod
     def upgrade(data: dict) -> dict:
@@ -153,9 +135,9 @@ class NetworkConfig:
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden", "epsilon_hidden"):
             sizes = getattr(self, name)
-            _require(len(sizes) > 0 and all(isinstance(s, int) and s > 0 for s in sizes),
-                     f"network.{name}", sizes, "a non-empty list of positive integers")
-        _positive_int("network.sf_dim", self.sf_dim)
+            require(len(sizes) > 0 and all(isinstance(s, int) and s > 0 for s in sizes),
+                    f"network.{name}", sizes, "a non-empty list of positive integers")
+        positive_int("network.sf_dim", self.sf_dim)
 
 
 PROBE_MAX_S = 60.0  # longest probe episode (s): 10x the default, and still minutes per checkpoint on a CPU
@@ -189,21 +171,21 @@ class ProbeConfig:
     monotone_tol_db: float = 0.5
 
     def __post_init__(self) -> None:
-        _require(len(self.epsilons) > 0 and all(0.0 <= e <= 1.0 for e in self.epsilons), "probe.epsilons",
-                 self.epsilons, "a non-empty list of constraint levels in [0, 1]")
-        _require(len(self.speeds) > 0 and all(math.isfinite(v) and 0 < v <= 3 for v in self.speeds),
-                 "probe.speeds", self.speeds, "a non-empty list of speeds in (0, 3] m/s")
-        _positive("probe.duration_s", self.duration_s)
-        _require(self.duration_s <= PROBE_MAX_S, "probe.duration_s", self.duration_s,
-                 f"at most {PROBE_MAX_S:g} s (the probe runs at every checkpoint)")
-        _require(math.isfinite(self.settle_s) and 0 <= self.settle_s < self.duration_s, "probe.settle_s",
-                 self.settle_s, f"a time in [0, duration_s = {self.duration_s}) s")
-        _require(isinstance(self.seed, int) and self.seed >= 0, "probe.seed", self.seed, "an integer >= 0")
-        _require(self.knob_speed in self.speeds, "probe.knob_speed", self.knob_speed,
-                 f"one of probe.speeds {list(self.speeds)}")
-        _in_range("probe.cone_allowance_db", self.cone_allowance_db, 0.0, 40.0)
-        _positive("probe.max_tracking_error", self.max_tracking_error)
-        _in_range("probe.monotone_tol_db", self.monotone_tol_db, 0.0, 40.0)
+        require(len(self.epsilons) > 0 and all(0.0 <= e <= 1.0 for e in self.epsilons), "probe.epsilons",
+                self.epsilons, "a non-empty list of constraint levels in [0, 1]")
+        require(len(self.speeds) > 0 and all(is_number(v) and 0 < v <= 3 for v in self.speeds),
+                "probe.speeds", self.speeds, "a non-empty list of speeds in (0, 3] m/s")
+        positive("probe.duration_s", self.duration_s)
+        require(self.duration_s <= PROBE_MAX_S, "probe.duration_s", self.duration_s,
+                f"at most {PROBE_MAX_S:g} s (the probe runs at every checkpoint)")
+        in_range("probe.settle_s", self.settle_s, 0.0, self.duration_s,
+                 f"a time in [0, duration_s = {self.duration_s}) s", open_hi=True)
+        integer("probe.seed", self.seed)
+        require(self.knob_speed in self.speeds, "probe.knob_speed", self.knob_speed,
+                f"one of probe.speeds {list(self.speeds)}")
+        in_range("probe.cone_allowance_db", self.cone_allowance_db, 0.0, 40.0)
+        positive("probe.max_tracking_error", self.max_tracking_error)
+        in_range("probe.monotone_tol_db", self.monotone_tol_db, 0.0, 40.0)
 
 
 @dataclass
@@ -251,27 +233,27 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         method = get_method(self.method)
-        _require(self.preset in PRESET_NAMES, "preset", self.preset, f"one of {list(PRESET_NAMES)}")
+        one_of("preset", self.preset, PRESET_NAMES)
         for name in ("num_envs", "iterations", "checkpoint_interval", "torch_threads", "physics_threads"):
-            _positive_int(name, getattr(self, name))
-        _require(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        _require(DEVICE.fullmatch(self.device) is not None, "device", self.device, "'cpu', 'cuda' or 'cuda:K'")
+            positive_int(name, getattr(self, name))
+        integer("seed", self.seed)
+        require(DEVICE.fullmatch(self.device) is not None, "device", self.device, "'cpu', 'cuda' or 'cuda:K'")
         if method.takes_epsilon:
-            _require(self.epsilon is not None, "epsilon", self.epsilon,
-                     f"a constraint level in [0, 1] for method {self.method}")
-            _in_range("epsilon", self.epsilon, 0.0, 1.0)
+            require(self.epsilon is not None, "epsilon", self.epsilon,
+                    f"a constraint level in [0, 1] for method {self.method}")
+            in_range("epsilon", self.epsilon, 0.0, 1.0)
         else:
-            _require(self.epsilon is None, "epsilon", self.epsilon,
-                     f"no value: method {self.method} does not take a fixed epsilon ({_only('takes_epsilon')})")
+            require(self.epsilon is None, "epsilon", self.epsilon,
+                    f"no value: method {self.method} does not take a fixed epsilon ({_only('takes_epsilon')})")
         if method.takes_cost_weight:
-            _require(self.cost_weight is not None, "cost_weight", self.cost_weight,
-                     f"a weight >= 0 for method {self.method}")
-            _in_range("cost_weight", self.cost_weight, 0.0, math.inf)
+            require(self.cost_weight is not None, "cost_weight", self.cost_weight,
+                    f"a weight >= 0 for method {self.method}")
+            at_least("cost_weight", self.cost_weight, 0.0)
         else:
-            _require(self.cost_weight is None, "cost_weight", self.cost_weight,
-                     f"no value: method {self.method} does not take a cost weight ({_only('takes_cost_weight')})")
-        _require(self.num_envs * self.ppo.num_steps >= self.ppo.num_minibatches, "ppo.num_minibatches",
-                 self.ppo.num_minibatches, f"at most num_envs * num_steps = {self.num_envs * self.ppo.num_steps}")
+            require(self.cost_weight is None, "cost_weight", self.cost_weight,
+                    f"no value: method {self.method} does not take a cost weight ({_only('takes_cost_weight')})")
+        require(self.num_envs * self.ppo.num_steps >= self.ppo.num_minibatches, "ppo.num_minibatches",
+                self.ppo.num_minibatches, f"at most num_envs * num_steps = {self.num_envs * self.ppo.num_steps}")
 
 
 # Changes from the TrainConfig defaults per preset. cpu: sized for 2 cores (timings in
@@ -292,7 +274,7 @@ def make_train_config(method: str, terrain: str = "flat", seed: int = 0, preset:
                       **overrides) -> TrainConfig:
     """A `TrainConfig` from a preset, with `terrain` set in the env config and other fields
     (e.g. epsilon, cost_weight, num_envs, iterations) overridden by keyword."""
-    _require(preset in _PRESETS, "preset", preset, f"one of {list(_PRESETS)}")
+    one_of("preset", preset, _PRESETS)
     values = copy.deepcopy(_PRESETS[preset])
     values.update({k: v for k, v in overrides.items() if v is not None})
     env = values.pop("env", EnvConfig())

@@ -26,6 +26,7 @@ import numpy as np
 
 from quietpaw.config import ConfigError
 from quietpaw.sim import terrain as terrain_mod
+from quietpaw.validate import in_range, one_of, positive_int
 
 FEET = ("FL", "FR", "RL", "RR")
 JOINT_PARTS = ("hip", "thigh", "calf")
@@ -103,18 +104,13 @@ class SimConfig:
     cone: str = "scene"
 
     def __post_init__(self) -> None:
-        if self.cone not in CONES:
-            raise ConfigError(f"sim.cone: unknown cone {self.cone!r}; expected one of {list(CONES)}")
-        if self.scene not in SCENES:
-            raise ConfigError(f"sim.scene: unknown scene {self.scene!r}; expected one of {list(SCENES)}")
-        if not (0 < self.timestep_s <= 0.02):
-            raise ConfigError(f"sim.timestep_s must be in (0, 0.02] s, got {self.timestep_s}")
-        if self.decimation < 1:
-            raise ConfigError(f"sim.decimation must be >= 1, got {self.decimation}")
-        if not (KP_RANGE[0] <= self.kp <= KP_RANGE[1] and KD_RANGE[0] <= self.kd <= KD_RANGE[1]):
-            raise ConfigError(f"sim: kp = {self.kp:g} N m/rad, kd = {self.kd:g} N m s/rad: expected kp in "
-                              f"[{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] and kd in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] (the "
-                              f"Go2 bounds a deploy holds a policy to, docs/deployment.md)")
+        one_of("sim.cone", self.cone, CONES)
+        one_of("sim.scene", self.scene, SCENES)
+        in_range("sim.timestep_s", self.timestep_s, 0.0, 0.02, "a physics step in (0, 0.02] s", open_lo=True)
+        positive_int("sim.decimation", self.decimation)
+        bounds = "(the Go2 bounds a deploy holds a policy to, docs/deployment.md)"
+        in_range("sim.kp", self.kp, *KP_RANGE, f"a gain in [{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] N m/rad {bounds}")
+        in_range("sim.kd", self.kd, *KD_RANGE, f"a gain in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] N m s/rad {bounds}")
 
 
 def joint_limits() -> np.ndarray:

@@ -8,12 +8,14 @@ environment spawns at its own random place on it).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from quietpaw.config import ConfigError
+from quietpaw.validate import at_least, in_range, positive
 
 TERRAINS = ("flat", "rough")
 
@@ -39,12 +41,10 @@ class TerrainConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.amplitude_m < 0:
-            raise ConfigError(f"terrain.amplitude_m must be >= 0 m, got {self.amplitude_m}")
-        if self.resolution_m <= 0 or self.size_m <= self.resolution_m:
-            raise ConfigError(
-                f"terrain: need 0 < resolution_m < size_m, got resolution_m={self.resolution_m}, size_m={self.size_m}"
-            )
+        at_least("terrain.amplitude_m", self.amplitude_m, 0.0, "a height >= 0 m")
+        positive("terrain.resolution_m", self.resolution_m, "a cell size > 0 m")
+        in_range("terrain.size_m", self.size_m, self.resolution_m, math.inf,
+                 f"a side > resolution_m = {self.resolution_m:g} m", open_lo=True)
 
 
 def heights(cfg: TerrainConfig) -> np.ndarray:

@@ -22,6 +22,7 @@ from quietpaw.task.cost import CostConfig
 from quietpaw.task.observations import ObservationConfig
 from quietpaw.task.randomization import RandomizationConfig
 from quietpaw.task.rewards import RewardConfig
+from quietpaw.validate import at_least, in_range, positive, require
 
 SPAWN_MARGIN_M = 1.0  # rough ground: what stays between the farthest a robot can walk and the field's edge (m)
 
@@ -68,22 +69,15 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_kind(self.terrain)
-        if not 0 < self.episode_length_s <= 600:
-            raise ConfigError(f"episode_length_s = {self.episode_length_s}: expected a time in (0, 600] s")
-        if not (math.isfinite(self.init_height) and 0.25 <= self.init_height <= 0.5):
-            raise ConfigError(f"init_height = {self.init_height!r} m: expected a trunk height in [0.25, 0.5] m (the "
-                              f"feet touch the ground at 0.32 m in the default pose)")
-        if not (math.isfinite(self.max_tilt) and 0 < self.max_tilt < math.pi / 2):
-            raise ConfigError(f"max_tilt = {self.max_tilt!r} rad: expected a lean in (0, pi/2) rad, as a deploy's "
-                              f"safety.max_tilt")
-        if not (math.isfinite(self.stall_s) and self.stall_s >= 0):
-            raise ConfigError(f"stall_s = {self.stall_s!r}: expected a time >= 0 s (0: no stall ends)")
-        if not (math.isfinite(self.stall_fraction) and 0 < self.stall_fraction <= 1):
-            raise ConfigError(f"stall_fraction = {self.stall_fraction!r}: expected a number in (0, 1]")
-        if not (math.isfinite(self.stall_min_speed) and self.stall_min_speed > 0):
-            raise ConfigError(f"stall_min_speed = {self.stall_min_speed!r}: expected a speed > 0 m/s")
-        if not self.clip_actions > 0:
-            raise ConfigError(f"clip_actions = {self.clip_actions!r}: expected a bound > 0 on the actions")
+        in_range("episode_length_s", self.episode_length_s, 0.0, 600.0, "a time in (0, 600] s", open_lo=True)
+        in_range("init_height", self.init_height, 0.25, 0.5,
+                 "a trunk height in [0.25, 0.5] m (the feet touch the ground at 0.32 m in the default pose)")
+        in_range("max_tilt", self.max_tilt, 0.0, math.pi / 2, "a lean in (0, pi/2) rad, as a deploy's safety.max_tilt",
+                 open_lo=True, open_hi=True)
+        at_least("stall_s", self.stall_s, 0.0, "a time >= 0 s (0: no stall ends)")
+        in_range("stall_fraction", self.stall_fraction, 0.0, 1.0, open_lo=True)
+        positive("stall_min_speed", self.stall_min_speed, "a speed > 0 m/s")
+        require(self.clip_actions > 0, "clip_actions", self.clip_actions, "a bound > 0 on the actions")
         fault = action_scale_fault(self.joint_action_scale)
         if fault:
             raise ConfigError(f"action_scale = {self.action_scale!r}, hip_scale = {self.hip_scale!r}: {fault}, as a "

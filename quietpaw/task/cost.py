@@ -58,6 +58,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from quietpaw.config import ConfigError
+from quietpaw.validate import at_least, one_of, positive, require
 
 COST_FORMS = ("acoustic", "monotone", "literal")
 REFERENCES = ("constant", "speed")  # E_ref for every speed, or E_ref(v) of the commanded planar speed
@@ -101,24 +102,16 @@ class CostConfig:
     ref_floor_mps: float = 0.3
 
     def __post_init__(self) -> None:
-        if self.form not in COST_FORMS:
-            raise ConfigError(f"cost.form: unknown form {self.form!r}; expected one of {list(COST_FORMS)}")
-        if self.reference not in REFERENCES:
-            raise ConfigError(f"cost.reference: unknown reference {self.reference!r}; expected one of "
-                              f"{list(REFERENCES)}")
+        one_of("cost.form", self.form, COST_FORMS)
+        one_of("cost.reference", self.reference, REFERENCES)
         for name in ("sigma_force", "sigma_vel", "force_time_s", "slide_time_s", "e_ref", "delta_l_db", "f_max",
                      "ref_floor_mps"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
-                                                                                     and value > 0):
-                raise ConfigError(f"cost.{name} = {value!r}: expected a positive finite number")
+            positive(f"cost.{name}", getattr(self, name))
         for name in ("l1", "l2", "l3", "l4", "ref_exponent"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value)
-                                                                                     and value >= 0):
-                raise ConfigError(f"cost.{name} = {value!r}: expected a finite number >= 0")
-        if self.form != "acoustic" and self.l1 + self.l2 > 1 + 1e-9:
-            raise ConfigError(f"cost: form {self.form} needs l1 + l2 <= 1, got l1={self.l1}, l2={self.l2}")
+            at_least(f"cost.{name}", getattr(self, name), 0.0)
+        if self.form != "acoustic":
+            require(self.l1 + self.l2 <= 1 + 1e-9, "cost.l2", self.l2,
+                    f"at most 1 - l1 = {1 - self.l1:g} (form {self.form} needs l1 + l2 <= 1)")
 
     # -- normalization (SPEC Sec. 2) ----------------------------------------------------
     def reference_energy(self, speed=None):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from quietpaw.config import ConfigError
 from quietpaw.task.rewards import TERMS
+from quietpaw.validate import in_range
 
 
 @dataclass
@@ -35,9 +36,7 @@ class CurriculumConfig:
 
     def __post_init__(self) -> None:
         for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0)):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and lo <= value <= 1.0):
-                raise ConfigError(f"curriculum.{name} = {value!r}: expected a number in [{lo}, 1.0]")
+            in_range(f"curriculum.{name}", getattr(self, name), lo, 1.0)
         self.released = tuple(self.released)
         gait = [name for name, term in TERMS.items() if term.gait]
         for name in self.released:
