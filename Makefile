@@ -13,7 +13,7 @@ endif
 # Two physics threads and two torch threads on a 2-core machine unless told otherwise.
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test test-fast lint demo bench gl-deps clean
+.PHONY: install test test-fast lint demo bench results gl-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -49,6 +49,10 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/quietpaw bench env --num-envs 1024 --steps 200
+
+# Every table and figure of docs/results/ from the evaluations saved there (about 20 s; docs/results/README.md).
+results: $(STAMP)
+	$(PY) benchmarks/results.py
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache
