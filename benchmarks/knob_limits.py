@@ -1,4 +1,4 @@
-"""What limits the noise knob of a CNCP policy (docs/benchmarks.md, "What limits the knob").
+"""What limits the noise knob of a CNCP policy (docs/experiments/2026-12-15-stalls.md).
 
 Two measurements on scene_mjx, deterministic actions, no randomization:
 

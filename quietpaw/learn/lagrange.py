@@ -48,11 +48,11 @@ the deterministic policy stood still at 1 m/s wherever its multiplier had passed
 the run capped at 2 walked at every epsilon and checkpoint measured; capped at 3 it stood
 again, until a walking command the trunk does not follow ended the episode as a stall, with
 the fall cost (`EnvConfig.stall_s`): with stalls, the cap of 3 walks at every epsilon and its
-knob is wider than the cap of 2's (docs/benchmarks.md). At 3 every environment below epsilon ~0.4
+knob is wider than the cap of 2's (docs/experiments/2026-12-15-stalls.md). At 3 every environment below epsilon ~0.4
 sits at the cap; fine-tuned for 300 iterations at 6, the shipped run's knob widened from 5.4 to 7.8
-dB(A) at 1 m/s, walking at every epsilon (docs/benchmarks.md, "CNCP fine-tuned with the multiplier
-cap at 6"), and with both friction cones and a last 100 iterations at 8, to 8.7 ("The friction
-cone"). From scratch at 6 the knob is 6.1 dB(A) at 1000 iterations (3 gives 5.4), short of the
+dB(A) at 1 m/s, walking at every epsilon (docs/experiments/2026-12-17-multiplier-cap-6.md), and with both
+friction cones and a last 100 iterations at 8, to 8.7 (docs/benchmarks.md, "The shipped policy").
+From scratch at 6 the knob is 6.1 dB(A) at 1000 iterations (3 gives 5.4), short of the
 fine-tuning, so the default stays 3 ("CNCP, CONC and R&C from scratch at the multiplier cap 6").
 """
 

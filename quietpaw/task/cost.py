@@ -17,7 +17,7 @@ for 0.1 s costs as much as one touchdown at u^2 = sv. T_S = 0.1 s and l3 = 0.1: 
 w^2 = sv for 0.1 s costs a fifth of that touchdown, still about 7x what the simulated
 microphone hears of it on a hard floor, so a shuffle costs 11x a soft trot (docs/environment.md;
 at l3 = 0.5 sliding was half of the quiet end's cost and the cost's level moved half as far as
-the microphone, docs/benchmarks.md). l4 charges a touchdown's tangential speed, the scuff the
+the microphone, docs/experiments/2026-12-15-stalls.md). l4 charges a touchdown's tangential speed, the scuff the
 simulated microphone hears at `Surface.scuff_efficiency` of a normal touchdown (0.003 on a hard
 floor, so l4 = 0.003 l2 matches it). The step energy E_t = sum of e_ik over the policy step's
 substeps and feet: additive, zero when standing still, never saturating.

@@ -33,7 +33,7 @@ class RandomizationConfig:
     elliptic_cone_share: share of the environments (drawn once, in [0, 1]) that simulate their
         contacts with the elliptic friction cone of the full model (scene.xml) instead of
         scene_mjx's pyramidal one. The cone is the largest difference between the two models for a
-        quiet gait (docs/benchmarks.md, "The friction cone"); 0 keeps every environment pyramidal.
+        quiet gait (docs/experiments/2026-12-17-friction-cone.md); 0 keeps every environment pyramidal.
     """
 
     enabled: bool = True

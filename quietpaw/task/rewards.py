@@ -37,8 +37,8 @@ class RewardConfig:
     """Scales (per second; multiplied by dt) and shaping constants.
 
     Positive scales reward, negative scales penalize. A scale of 0 switches a term off
-    (it is then not computed); feet_swing_floor is off by default (docs/benchmarks.md, "A swing
-    floor"). The other fields are shaping constants: sigma_* are kernel
+    (it is then not computed); feet_swing_floor is off by default
+    (docs/experiments/2026-12-17-swing-floor.md). The other fields are shaping constants: sigma_* are kernel
     widths; nominal stance sizes in m.
     """
 
