@@ -19,7 +19,7 @@ import time
 import numpy as np
 import torch
 
-from quietpaw.evaluate.calibrate import trot_actions
+from quietpaw.evaluation.calibrate import trot_actions
 from quietpaw.sim.go2 import SimConfig
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import COST_FORMS, CostConfig

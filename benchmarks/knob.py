@@ -32,8 +32,8 @@ from quietpaw.cli import run_script
 from quietpaw.config import save_json
 from quietpaw.deploy.contract import load_exported
 from quietpaw.deploy.sim2sim import transfer_table
-from quietpaw.evaluate.report import read_eval_csv
-from quietpaw.evaluate.rollout_grid import GridConfig, evaluate_runs
+from quietpaw.evaluation.report import read_eval_csv
+from quietpaw.evaluation.rollout_grid import GridConfig, evaluate_runs
 
 EPSILONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 COST_TOL, DB_TOL = 0.02, 0.5  # monotonicity tolerances: c_hat, dB(A)

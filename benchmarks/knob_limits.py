@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from quietpaw.cli import run_script
-from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
+from quietpaw.evaluation.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.policy.load import load_policy
 from quietpaw.task import cost as cost_mod
 from quietpaw.task.curriculum import gait_term_scales

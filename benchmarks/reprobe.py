@@ -1,4 +1,4 @@
-"""Read training runs at equal iterations: the knob probe (`quietpaw.evaluate.probe`) on saved checkpoints.
+"""Read training runs at equal iterations: the knob probe (`quietpaw.evaluation.probe`) on saved checkpoints.
 
     python benchmarks/reprobe.py CKPT.pt [CKPT.pt ...] [--out TABLE.csv] [--seed S]
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 from quietpaw.cli import run_script
 from quietpaw.config import atomic_write_bytes
-from quietpaw.evaluate.probe import probe
+from quietpaw.evaluation.probe import probe
 from quietpaw.policy.config import ProbeConfig
 from quietpaw.policy.load import load_policy
 from quietpaw.outputs import Output, check_outputs

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from quietpaw.config import atomic_write_bytes
-from quietpaw.evaluate.report import (
+from quietpaw.evaluation.report import (
     METHODS,
     TABLE2_SCALE,
     EvalRow,

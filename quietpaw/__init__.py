@@ -7,3 +7,13 @@ deployment and audio analysis.
 """
 
 __version__ = "0.1.0"
+
+__all__ = ["train", "evaluate", "export"]  # quietpaw.api's, loaded on first use (torch and mujoco stay unloaded)
+
+
+def __getattr__(name: str):
+    if name in __all__:
+        from quietpaw import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'quietpaw' has no attribute {name!r}")

@@ -245,7 +245,7 @@ def test_calibrate_cost_measures_a_reference_energy_and_states_it_in_db(capsys):
     import json
 
     from quietpaw.cli import main
-    from quietpaw.evaluate.calibrate import measure_trot
+    from quietpaw.evaluation.calibrate import measure_trot
 
     ref = measure_trot(seconds=2.0, settle_s=1.0)
     assert ref.energy > 0 and ref.name == "trot"

@@ -5,7 +5,7 @@ import pytest
 
 from quietpaw.cli import build_parser
 from quietpaw.cli.grid_args import DEFAULT_EPSILONS_TEXT, DEFAULT_SPEEDS_TEXT
-from quietpaw.evaluate.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS
+from quietpaw.evaluation.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS
 
 GRID = ["--epsilons", "0", "0.5", "--speeds", "1.0", "1.5"]
 CELL = {"episodes": "3", "duration": "4.5", "settle": "1.5"}

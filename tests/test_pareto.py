@@ -1,11 +1,11 @@
-"""Pareto front, hypervolume, sparsities and normalization (quietpaw.evaluate.pareto)."""
+"""Pareto front, hypervolume, sparsities and normalization (quietpaw.evaluation.pareto)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from quietpaw.evaluate.pareto import (
+from quietpaw.evaluation.pareto import (
     hypervolume,
     normalize,
     pareto_front,

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from quietpaw.evaluate.probe import GATE_PENALTY, GATES, probe
+from quietpaw.evaluation.probe import GATE_PENALTY, GATES, probe
 from quietpaw.policy.config import ProbeConfig
 from quietpaw.policy.load import load_policy
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from quietpaw.cli import report as report_cli
-from quietpaw.evaluate.pareto import hypervolume, normalize, pareto_front, sparsity_std
-from quietpaw.evaluate.report import write_report
+from quietpaw.evaluation.pareto import hypervolume, normalize, pareto_front, sparsity_std
+from quietpaw.evaluation.report import write_report
 
 EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)
 SPEEDS = (0.5, 1.0)
@@ -225,7 +225,7 @@ def test_cli_writes_the_report_for_the_terrains_present(tmp_path, capsys):
 
 
 def test_noise_knob_table_reads_the_optional_noise_columns(tmp_path):
-    from quietpaw.evaluate.report import binding_table, knob_table, load_eval
+    from quietpaw.evaluation.report import binding_table, knob_table, load_eval
 
     rows = synthetic_rows()
     for r in rows:  # the level follows c_hat (dL 20), the microphone the level plus 90 dB

@@ -12,8 +12,8 @@ import torch
 
 from quietpaw.cli import main
 from quietpaw.config import ConfigError
-from quietpaw.evaluate.report import REQUIRED_COLUMNS, write_report
-from quietpaw.evaluate.rollout_grid import (
+from quietpaw.evaluation.report import REQUIRED_COLUMNS, write_report
+from quietpaw.evaluation.rollout_grid import (
     COLUMNS,
     DEFAULT_EPSILONS,
     GridConfig,
@@ -251,7 +251,7 @@ def test_bad_inputs_give_clear_errors(runs, tmp_path, capsys, extra, message):
 
 @pytest.mark.slow
 def test_probe_is_a_fixed_evaluation_from_the_same_initial_states(runs):
-    from quietpaw.evaluate.probe import ProbeConfig, probe
+    from quietpaw.evaluation.probe import ProbeConfig, probe
 
     cfg = ProbeConfig(epsilons=(0.0, 1.0), speeds=SPEEDS, duration_s=DURATION, settle_s=SETTLE, seed=0,
                       knob_speed=SPEEDS[-1])

@@ -374,7 +374,7 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
     lines = {line.get_label(): list(line.get_ydata()) for line in knob_panel.get_lines()}
     assert lines["run training model"] == pytest.approx([float(r["probe_knob_mjx_db"]) for r in rows], rel=1e-5)
     assert lines["run elliptic cone"] == pytest.approx([float(r["probe_knob_cone_db"]) for r in rows], rel=1e-5)
-    from quietpaw.evaluate.probe import probe as run_probe
+    from quietpaw.evaluation.probe import probe as run_probe
 
     assert run_probe(load_policy(run_dir / "best.pt"), probe, physics_threads=1)["probe_score"] == pytest.approx(
         best["score"], abs=1e-6)

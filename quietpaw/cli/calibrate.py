@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.evaluate import calibrate
+    from quietpaw.evaluation import calibrate
     from quietpaw.task.cost import CostConfig
 
     # every input is checked before any rollout: a bad --knob must not cost a measurement first

@@ -47,24 +47,18 @@ def check_speeds(option: str, speeds) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
+    from quietpaw.api import evaluate
+    from quietpaw.evaluation.rollout_grid import DEFAULT_SPEEDS, GridConfig
 
-    from quietpaw.evaluate.rollout_grid import CSV_NAME, DEFAULT_SPEEDS, SUMMARY_NAME, GridConfig, evaluate_runs
-    from quietpaw.outputs import Output, check_outputs
-
-    if args.torch_threads < 1:
-        raise ValueError(f"--torch-threads {args.torch_threads}: expected a positive integer")
-    check_outputs([Output("--out", args.out, directory=True, names=(CSV_NAME, SUMMARY_NAME))],  # before the grid
-                  read_dirs=[("run", run) for run in args.runs])
     check_speeds("--speeds", args.speeds or ())
-    torch.set_num_threads(args.torch_threads)
     grid = GridConfig(
         epsilons=None if args.epsilons is None else tuple(args.epsilons),
         speeds=DEFAULT_SPEEDS if args.speeds is None else tuple(args.speeds),
         terrain=args.terrain, episodes=args.episodes, duration_s=args.duration, settle_s=args.settle,
         checkpoint=args.checkpoint, audio=not args.no_audio, surface=args.surface, cost_form=args.cost_form,
         seed=args.seed, physics_threads=args.physics_threads)
-    result = evaluate_runs(args.runs, args.out, grid, force=args.force, progress=not args.no_progress,
-                           on_warning=lambda text: print(f"quietpaw eval: warning: {text}", file=sys.stderr))
+    result = evaluate(args.runs, args.out, grid, force=args.force, torch_threads=args.torch_threads,
+                      progress=not args.no_progress,
+                      on_warning=lambda text: print(f"quietpaw eval: warning: {text}", file=sys.stderr))
     print(f"wrote {result.csv_path} ({len(result.rows)} rows) and {result.summary_path}")
     return 0

@@ -23,9 +23,9 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from quietpaw.deploy.export import export_run
+    from quietpaw.api import export
 
     torch.set_num_threads(1)
-    result = export_run(args.run, args.out, args.checkpoint, force=args.force)
+    result = export(args.run, args.out, args.checkpoint, force=args.force)
     print(f"{result.onnx_path}, {result.json_path}: onnxruntime matches torch to {result.max_abs_error:.2g}")
     return 0

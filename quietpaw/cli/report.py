@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.evaluate.report import CSV_NAME, REPORT_NAME, write_report
+    from quietpaw.evaluation.report import CSV_NAME, REPORT_NAME, write_report
     from quietpaw.outputs import Output, check_outputs
 
     for name, value in (("--ref-cost", args.ref_cost), ("--ref-tracking", args.ref_tracking)):

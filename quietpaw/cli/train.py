@@ -13,8 +13,6 @@ import sys
 from quietpaw.learn.loggers import LOGGERS
 from quietpaw.policy.methods import METHODS
 
-# Options that define a run; with --resume, any of them given must match the saved config.
-DEFINING = ("method", "terrain", "seed", "epsilon", "cost_weight", "num_envs", "preset")
 # The top-level TrainConfig fields the flags set, by flag (--terrain sets env.terrain, --preset picks the start).
 FIELDS = {**{name: name for name in ("method", "seed", "epsilon", "cost_weight", "iterations", "num_envs",
                                      "torch_threads", "physics_threads", "device")},
@@ -83,18 +81,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=run, overrides=[], own_flags=tuple(s for a in p._actions for s in a.option_strings))
 
 
-def default_run_dir(method: str, terrain: str, seed: int, epsilon: float | None, cost_weight: float | None) -> str:
-    name = f"runs/{method}-{terrain}-s{seed}"
-    if epsilon is not None:
-        name += f"-e{epsilon:g}"
-    if cost_weight is not None:
-        name += f"-w{cost_weight:g}"
-    return name
-
-
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.config import ConfigError, check_output_dir
+    from quietpaw.config import ConfigError
     from quietpaw.learn.loggers import check_logger
+    from quietpaw.learn.start import DEFINING, default_run_dir, open_run, video_config
 
     if args.resume and args.force:
         raise ValueError("--resume and --force exclude each other: continue the run, or start it over")
@@ -106,41 +96,25 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--resume continues the saved config; {given} would change it (only --iterations, "
                           f"--torch-threads, --physics-threads, --checkpoint-every and --device may change)")
     check_logger(args.logger)
-    video = _video(args.video_every) if args.video_every is not None else None  # before mujoco is imported
+    video = video_config(args.video_every) if args.video_every is not None else None  # before mujoco is imported
 
-    from quietpaw.learn.runner import Runner, StopSignals
-    from quietpaw.learn.trainer import learner_device
-    from quietpaw.sim.mujoco_batch import check_memory
+    from quietpaw.learn.runner import StopSignals
 
-    if args.device is not None:
-        learner_device(args.device)  # before any run file is touched; ConfigError (one line) without that GPU
     if args.resume:
         run_dir = args.run_dir or default_run_dir(args.method, args.terrain or "flat", args.seed or 0, args.epsilon,
                                                   args.cost_weight)
-        runner = Runner.resume(run_dir, iterations=args.iterations, torch_threads=args.torch_threads,
-                               physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every,
-                               device=args.device)
-        given = {k: getattr(args, k) for k in DEFINING if getattr(args, k) is not None}
-        differ = [f"{k} {v!r} (saved {getattr(runner.cfg, k)!r})" for k, v in given.items()
-                  if v != getattr(runner.cfg, k)]
-        if differ:
-            runner.close()
-            raise ValueError(f"--resume: options differ from the saved run in {run_dir}: {', '.join(differ)}")
-        try:
-            learner_device(runner.cfg.device)  # the saved device, unless --device changed it
-            check_memory(runner.cfg.num_envs)  # decided before setup() touches a file
-        except ValueError:
-            runner.close()
-            raise
+        runner = open_run(run_dir, resume=True,
+                          expect={k: getattr(args, k) for k in DEFINING if getattr(args, k) is not None},
+                          iterations=args.iterations, torch_threads=args.torch_threads,
+                          physics_threads=args.physics_threads, checkpoint_interval=args.checkpoint_every,
+                          device=args.device)
         if runner.restarted:
             print(f"{run_dir}: no checkpoint yet (stopped before its first one); starting the run over from its "
                   f"config.json", file=sys.stderr)
     else:
         cfg = train_config(args)
         run_dir = args.run_dir or default_run_dir(cfg.method, cfg.terrain, cfg.seed, cfg.epsilon, cfg.cost_weight)
-        check_output_dir(run_dir, "run directory")
-        check_memory(cfg.num_envs)
-        runner = Runner.create(cfg, run_dir, force=args.force)  # decides; its files change only in learn()
+        runner = open_run(run_dir, cfg, force=args.force)
     print(f"{run_dir}: {compact(runner.cfg)} (in full: {run_dir}/config.json)")
     with StopSignals() as stop:  # SIGINT / SIGTERM: finish the iteration, checkpoint it, stop
         metrics = runner.learn(progress=not args.no_progress, logger=args.logger, video=video, stop=stop)
@@ -153,38 +127,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def train_config(args: argparse.Namespace):
-    """The new run's TrainConfig: the preset's (or the --config file's, or the --init-from checkpoint's), the
-    flags given, then the overrides."""
-    import dataclasses
+    """The new run's TrainConfig (`quietpaw.learn.start.new_config`) from the flags and the overrides."""
+    from quietpaw.learn.start import new_config
 
-    from quietpaw.policy.overrides import apply_overrides
-    from quietpaw.config import ConfigError, from_dict, load_json
-    from quietpaw.policy.checkpoint import load_checkpoint
-    from quietpaw.policy.config import TrainConfig, make_train_config
-
-    given = {field: getattr(args, flag) for flag, field in FIELDS.items() if getattr(args, flag) is not None}
-    if args.init_from:
-        given["init_from"] = args.init_from
-    if args.config or args.init_from:
-        if args.config and args.init_from:
-            raise ConfigError("--config and --init-from exclude each other: the checkpoint holds its run's config")
-        source = "--config" if args.config else "--init-from"
-        if args.preset:
-            raise ConfigError(f"{source} and --preset exclude each other: a saved config already holds its "
-                              f"preset's values")
-        try:
-            saved = (load_json(args.config, TrainConfig) if args.config
-                     else from_dict(TrainConfig, load_checkpoint(args.init_from)["config"]))
-        except OSError as exc:
-            raise ConfigError(f"{source} {args.config or args.init_from}: {exc.strerror or exc}") from None
-        except ValueError as exc:  # not JSON, or not a training config
-            raise ConfigError(f"{source} {args.config or args.init_from}: {exc}") from None
-        env = dataclasses.replace(saved.env, terrain=args.terrain) if args.terrain else saved.env
-        cfg = dataclasses.replace(saved, env=env, **given)
-    else:
-        cfg = make_train_config(given.pop("method"), args.terrain or "flat", given.pop("seed", 0),
-                                args.preset or "cpu", **given)
-    return apply_overrides(cfg, args.overrides, args.own_flags)
+    return new_config({field: getattr(args, flag) for flag, field in FIELDS.items() if getattr(args, flag) is not None},
+                      terrain=args.terrain, preset=args.preset, config_file=args.config, init_from=args.init_from,
+                      overrides=args.overrides, other_flags=args.own_flags)
 
 
 def compact(cfg) -> str:
@@ -197,18 +145,3 @@ def compact(cfg) -> str:
     shown = [k for k in values if "." not in k] + [k for k in values if "." in k and values[k] != defaults.get(k)]
     return " ".join(f"{k}={json.dumps(values[k]) if isinstance(values[k], (list, str)) else values[k]}"
                     for k in shown)
-
-
-def _video(every: int):
-    """The clips' settings, or None (said in one line) without an offscreen OpenGL backend."""
-    from quietpaw.demo.gl import prefer_headless, unavailable_reason
-
-    prefer_headless()  # before mujoco is imported: MuJoCo reads MUJOCO_GL once
-    from quietpaw.learn.videos import VideoConfig
-
-    video = VideoConfig(every=every)
-    reason = unavailable_reason()
-    if reason:
-        print(f"no videos: {reason}", file=sys.stderr)
-        return None
-    return video

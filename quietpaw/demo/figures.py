@@ -1,4 +1,4 @@
-"""The demo's figures (paper Fig. 3 and the epsilon sweep, Sec. IV-C) drawn with `quietpaw.evaluate.plots`.
+"""The demo's figures (paper Fig. 3 and the epsilon sweep, Sec. IV-C) drawn with `quietpaw.evaluation.plots`.
 
 `pareto_figure`: per target speed, the (normalized cost, tracking error) points of the demo's
 epsilons with their Pareto front and dominated area (the report's Fig. 3 layout).
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.demo.results import DemoCell
-from quietpaw.evaluate import plots
+from quietpaw.evaluation import plots
 
 
 def pareto_figure(cells: Sequence[DemoCell], label: str, ref: tuple[float, float], path: Path) -> bool:

@@ -1,6 +1,6 @@
 """The demo's numbers (paper Sec. IV-B, C on a small grid): per (epsilon, vx) cell, its table and its summary.
 
-A `DemoCell` holds the evaluation metrics of `quietpaw.evaluate.rollout_grid` for one cell;
+A `DemoCell` holds the evaluation metrics of `quietpaw.evaluation.rollout_grid` for one cell;
 `demo_table` lays the cells out as a markdown table (normalized cost, its level in dB, the
 simulated microphone's dB(A), touchdown speed and cadence, tracking error, falls), and
 `quieter_at_low_epsilon` states, per speed, whether the smallest epsilon was quieter than the
@@ -13,7 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
-from quietpaw.evaluate.report import markdown_table
+from quietpaw.evaluation.report import markdown_table
 
 TABLE_COLUMNS = ("epsilon", "vx (m/s)", "normalized cost", "level (dB re E_ref)", "mic dB(A)",
                  "touchdown speed (m/s)", "cadence (steps/s)", "tracking error (m/s)", "falls")

@@ -1,7 +1,7 @@
 """`quietpaw demo` (SPEC Sec. 1, jobs 2-3; paper Sec. IV): one policy, the noise knob turned, in numbers, plots, video.
 
 `run_demo` loads an epsilon-conditioned policy, rolls it out on a small (epsilon, vx) grid
-on flat ground with `quietpaw.evaluate.rollout_grid` (one batched environment holding every
+on flat ground with `quietpaw.evaluation.rollout_grid` (one batched environment holding every
 cell's episodes, deterministic actions, no domain randomization or observation noise), and
 writes into the output folder:
 
@@ -36,7 +36,7 @@ from quietpaw.demo.policies import load_conditioned
 from quietpaw.demo.render import RenderConfig, recording_frames
 from quietpaw.demo.results import DemoCell, demo_table, quieter_at_low_epsilon
 from quietpaw.demo.video_file import write_video
-from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid
+from quietpaw.evaluation.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.task.cost import measured_with
 from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.config import EnvConfig

@@ -8,7 +8,7 @@ Run directory layout:
                     default; wandb/ with `--logger wandb`, neither with `--logger none`: `learn.loggers`)
     videos/         iter_000500.mp4 ...: clips of the policy at epsilon 1 and 0 (`--video-every`, `learn.videos`)
     last.pt         latest checkpoint (every checkpoint_interval iterations and at the end)
-    best.pt         checkpoint with the lowest score so far on a fixed evaluation (`quietpaw.evaluate.probe`)
+    best.pt         checkpoint with the lowest score so far on a fixed evaluation (`quietpaw.evaluation.probe`)
     .lock           the advisory lock of the one process writing the run (`RunLock`), and its name
 
 One writer per run directory: `Runner.create` and `Runner.resume` take the lock first and refuse a
@@ -420,8 +420,8 @@ class Runner:
                             self.run_dir / "last.pt")
 
     def _probe(self, iteration: int) -> dict[str, float]:
-        """The current policy on the fixed evaluation grid (`quietpaw.evaluate.probe`)."""
-        from quietpaw.evaluate.probe import probe
+        """The current policy on the fixed evaluation grid (`quietpaw.evaluation.probe`)."""
+        from quietpaw.evaluation.probe import probe
 
         return probe(self._policy(iteration), self.cfg.probe, physics_threads=self.cfg.physics_threads)
 
@@ -447,7 +447,7 @@ class Runner:
 
 
 def write_probe_csv(path: Path, history: list[dict[str, float]]) -> None:
-    """probe.csv: one row per checkpoint's probe (`quietpaw.evaluate.probe`), rewritten whole and atomically
+    """probe.csv: one row per checkpoint's probe (`quietpaw.evaluation.probe`), rewritten whole and atomically
     from the history the checkpoint holds, so it always agrees with last.pt."""
     columns = list(dict.fromkeys(name for row in history for name in row))
     body = "".join(_csv_line([_fmt(row.get(c, math.nan)) for c in columns]) for row in history)

@@ -17,12 +17,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quietpaw.policy.overrides import apply_overrides
-from quietpaw.cli.train import default_run_dir
 from quietpaw.config import ConfigError, from_dict, load_json, save_json
-from quietpaw.evaluate.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS, GridConfig
+from quietpaw.evaluation.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS, GridConfig
+from quietpaw.learn.start import default_run_dir
 from quietpaw.policy.config import TrainConfig, make_train_config
 from quietpaw.policy.methods import METHODS, MORL_COST_WEIGHTS
+from quietpaw.policy.overrides import apply_overrides
 
 PLAN_FILE = "sweep.json"  # ROOT/sweep.json: the plan of the last sweep started in ROOT
 TERRAINS = {"flat": ("flat",), "rough": ("rough",), "both": ("flat", "rough")}  # --terrain -> grounds
@@ -31,7 +31,7 @@ TERRAINS = {"flat": ("flat",), "rough": ("rough",), "both": ("flat", "rough")}  
 @dataclass(frozen=True)
 class PlannedRun:
     """One run of the grid; `name` is its run directory under the sweep's root, the name
-    `quietpaw train` gives it by default (`quietpaw.cli.train.default_run_dir`)."""
+    `quietpaw train` gives it by default (`quietpaw.learn.start.default_run_dir`)."""
 
     name: str
     method: str  # a key of `policy.methods.METHODS`

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quietpaw.config import load_json, save_json, to_dict
-from quietpaw.evaluate.report import TERRAINS
+from quietpaw.evaluation.report import TERRAINS
 from quietpaw.policy.methods import METHODS
 from quietpaw.sweep.plan import SweepPlan
 from quietpaw.sweep.status import checkpoint_iteration, failure_reason, finished
@@ -40,8 +40,8 @@ def report_terrain(root: str, plan: SweepPlan, terrain: str, threads: int) -> Re
     and physics threads."""
     import torch
 
-    from quietpaw.evaluate.report import REPORT_NAME, write_report
-    from quietpaw.evaluate.rollout_grid import evaluate_runs
+    from quietpaw.evaluation.report import REPORT_NAME, write_report
+    from quietpaw.evaluation.rollout_grid import evaluate_runs
 
     base = Path(root)
     out = base / REPORT_DIR / terrain

@@ -22,13 +22,13 @@ from pathlib import Path
 
 from quietpaw.config import ConfigError, flatten, from_dict, load_json, to_dict
 from quietpaw.errors import one_line
+from quietpaw.learn.start import RESUMABLE
 from quietpaw.policy.config import TrainConfig
 from quietpaw.sweep.plan import PlannedRun, SweepPlan, resources, save_plan
 from quietpaw.sweep.results import ReportOutcome, report_terrain
 from quietpaw.sweep.status import checkpoint_iteration, clear_failure, finished, record_failure
 
 RAY_MISSING = "quietpaw sweep needs Ray: pip install 'quietpaw[sweep]'"
-RESUMABLE = ("iterations", "torch_threads", "physics_threads", "checkpoint_interval", "device")  # Runner.resume's
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quietpaw.evaluate.rollout_grid import GridConfig, RunPlan, rollout_grid, run_epsilons
+from quietpaw.evaluation.rollout_grid import GridConfig, RunPlan, rollout_grid, run_epsilons
 from quietpaw.policy.config import ProbeConfig
 from quietpaw.policy.load import LoadedPolicy
 

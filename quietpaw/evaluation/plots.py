@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from quietpaw.evaluate.pareto import pareto_front
+from quietpaw.evaluation.pareto import pareto_front
 from quietpaw.plotting import save_figure
 
 

@@ -19,8 +19,8 @@ from typing import TypeVar
 import numpy as np
 
 from quietpaw.config import atomic_write_bytes
-from quietpaw.evaluate import plots
-from quietpaw.evaluate.pareto import (
+from quietpaw.evaluation import plots
+from quietpaw.evaluation.pareto import (
     hypervolume,
     normalize,
     pareto_front,

@@ -8,7 +8,7 @@ each counted for exactly its first episode. Episode k of every cell, and of ever
 evaluated with the same seed, starts from the same state: the reset state of a
 one-environment `Go2Env` seeded with `episode_seed(seed, k)` (common random numbers: cells and
 methods differ only by the policy). The results are `eval.csv`, one row per (run, epsilon,
-vx) in the schema `quietpaw.evaluate.report` reads, and `summary.json`. Definitions of every
+vx) in the schema `quietpaw.evaluation.report` reads, and `summary.json`. Definitions of every
 column: docs/evaluation.md, "Running the evaluation".
 """
 
@@ -27,7 +27,7 @@ import torch
 
 from quietpaw.audio.synth import ContactLog, db_proxy, empty_log_arrays, get_surface, step_log_arrays
 from quietpaw.config import ConfigError, save_csv, save_json, to_dict
-from quietpaw.evaluate.report import CSV_NAME
+from quietpaw.evaluation.report import CSV_NAME
 from quietpaw.policy.load import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import TerrainConfig, check_kind

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from quietpaw.config import ConfigError
-from quietpaw.evaluate.rollout_grid import DEFAULT_SPEEDS, GridConfig, plan_run, rollout_grid
+from quietpaw.evaluation.rollout_grid import DEFAULT_SPEEDS, GridConfig, plan_run, rollout_grid
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.env import Go2Env
