@@ -145,13 +145,13 @@ PROBE_MAX_S = 60.0  # longest probe episode (s): 10x the default, and still minu
 
 @dataclass
 class ProbeConfig:
-    """The fixed evaluation that decides best.pt (`quietpaw.evaluate.probe`): one episode per
+    """The fixed evaluation that decides best.pt (`quietpaw.evaluation.probe`): one episode per
     (epsilon, vx) cell from fixed initial states, deterministic actions, no randomization.
 
     epsilons: constraint levels of conditioned methods.  speeds: forward-speed commands (m/s).
     duration_s: episode length (s).  settle_s: tracking is averaged after this time (s).
     seed: evaluation seed of the initial states, the same at every checkpoint.
-    The knob's criteria (conditioned methods; `quietpaw.evaluate.probe`):
+    The knob's criteria (conditioned methods; `quietpaw.evaluation.probe`):
     knob_speed: the speed (m/s, one of `speeds`) the knob's width is read at, on both friction cones.
     cone_allowance_db: how much narrower (dB) the knob may be on the elliptic cone than on the
         training model before it, not the training model, sets the score (the acceptance targets:
