@@ -1,11 +1,11 @@
 """The range checks of every config dataclass (SPEC Sec. 6, "bad input"): one line naming the value and
 what was expected.
 
-Each check raises `ConfigError("{name} = {value!r}: expected {what}")` when `value` fails it; `what`
-defaults to a description of the check and a caller may pass a more telling one (a unit, the reason of
-a bound). Numbers are real numbers and never booleans, NaN and infinity fail every number check (an
-unbounded side is open: `in_range(name, x, 0, math.inf)` takes every finite x >= 0), and integers are
-`int`s, never booleans or floats.
+Each check raises `ConfigError("{name} = {value!r}: expected {what}")` when `value` fails it (with
+`unit`: "{name} = {value!r} {unit}: ..."); `what` defaults to a description of the check and a caller
+may pass a more telling one (the reason of a bound). Numbers are real numbers and never booleans, NaN
+and infinity fail every number check (an unbounded side is open: `in_range(name, x, 0, math.inf)` takes
+every finite x >= 0), and integers are `int`s, never booleans or floats.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ def shown(value: object) -> str:
     return repr(value)
 
 
-def require(ok: bool, name: str, value: object, expected: str) -> None:
-    """ConfigError `{name} = {value!r}: expected {expected}` unless `ok`."""
+def require(ok: bool, name: str, value: object, expected: str, *, unit: str = "") -> None:
+    """ConfigError `{name} = {value!r} {unit}: expected {expected}` unless `ok`."""
     if not ok:
-        raise ConfigError(f"{name} = {shown(value)}: expected {expected}")
+        raise ConfigError(f"{name} = {shown(value)}{' ' + unit if unit else ''}: expected {expected}")
 
 
 def is_number(value: object) -> bool:
@@ -52,28 +52,28 @@ def interval(lo: float, hi: float, open_lo: bool = False, open_hi: bool = False)
     return f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
 
 
-def finite(name: str, value: object, what: str = "a finite number") -> None:
+def finite(name: str, value: object, what: str = "a finite number", *, unit: str = "") -> None:
     """A finite real number."""
-    require(is_number(value), name, value, what)
+    require(is_number(value), name, value, what, unit=unit)
 
 
 def in_range(name: str, value: object, lo: float, hi: float, what: str | None = None, *,
-             open_lo: bool = False, open_hi: bool = False) -> None:
+             open_lo: bool = False, open_hi: bool = False, unit: str = "") -> None:
     """A finite number in [lo, hi]; `open_lo` / `open_hi` leave that bound out."""
     ok = is_number(value) and (lo < value if open_lo else lo <= value) and (  # type: ignore[operator]
         value < hi if open_hi else value <= hi)  # type: ignore[operator]
     require(ok, name, value, what or f"a number {'in ' if not math.isinf(lo + hi) else ''}"
-                                      f"{interval(lo, hi, open_lo, open_hi)}")
+                                      f"{interval(lo, hi, open_lo, open_hi)}", unit=unit)
 
 
-def positive(name: str, value: object, what: str = "a positive number") -> None:
+def positive(name: str, value: object, what: str = "a positive number", *, unit: str = "") -> None:
     """A finite number > 0."""
-    in_range(name, value, 0.0, math.inf, what, open_lo=True)
+    in_range(name, value, 0.0, math.inf, what, open_lo=True, unit=unit)
 
 
-def at_least(name: str, value: object, lo: float, what: str | None = None) -> None:
+def at_least(name: str, value: object, lo: float, what: str | None = None, *, unit: str = "") -> None:
     """A finite number >= lo."""
-    in_range(name, value, lo, math.inf, what)
+    in_range(name, value, lo, math.inf, what, unit=unit)
 
 
 def integer(name: str, value: object, lo: int = 0, hi: float = math.inf, what: str | None = None) -> None:

@@ -18,7 +18,7 @@ TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "-
 
 
 @pytest.mark.parametrize("override, named", [
-    (["--env.sim.kp", "1e9"], "kp = 1e+09 N m/rad"), (["--env.sim.kp", "1e-300"], "kp = 1e-300"),
+    (["--env.sim.kp", "1e9"], "kp = 1000000000.0 N m/rad"), (["--env.sim.kp", "1e-300"], "kp = 1e-300"),
     (["--env.sim.kd", "50"], "kd = 50"), (["--env.init-height", "-1"], "init_height = -1.0 m"),
     (["--env.max-tilt", "1e9"], "max_tilt = 1000000000.0 rad"), (["--env.episode-length-s", "1e9"], "episode_length_s"),
     (["--env.action-scale", "0.5"], "action_scale of FL_calf_joint = 0.5 rad: expected a scale in (0, 0.471] rad"),
@@ -60,7 +60,7 @@ def test_deploy_refuses_an_endless_background_before_anything_moves(standing_pol
         w.setnchannels(1), w.setsampwidth(2), w.setframerate(44100)
         w.writeframes(np.zeros(4410, dtype="<i2").tobytes())
     refused(capsys, ["deploy", str(standing_policy), "--interface", "lo", "--no-keyboard", "--mic", str(mic),
-                     "--gain-db", "0", "--background", "1e9"], "background = 1e+09 s", "at most 60 s")
+                     "--gain-db", "0", "--background", "1e9"], "background = 1000000000.0 s: expected at most 60 s")
 
 
 def test_an_endless_evaluation_is_refused_before_allocating(tmp_path, capsys):

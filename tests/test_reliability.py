@@ -124,7 +124,8 @@ def test_the_robot_model_unavailable_offline_names_menagerie_root(capsys, tmp_pa
 @pytest.mark.slow
 def test_sim2sim_refuses_a_zero_physics_step_and_commands_beyond_training(capsys, standing_policy):
     """--physics-dt 0 divided by zero (traceback); --vx 1e9 was accepted."""
-    one_line_error(capsys, ["sim2sim", str(standing_policy), "--physics-dt", "0"], "physics_dt = 0.0: expected a physics step")
+    one_line_error(capsys, ["sim2sim", str(standing_policy), "--physics-dt", "0"],
+                   "physics_dt = 0.0 s: expected a physics step")
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx", "1e9"], "vx = 1000000000.0", "+-2.25")
     one_line_error(capsys, ["sim2sim", str(standing_policy), "--vx-schedule", "0:1,1:9"], "vx = 9.0")
 

@@ -83,3 +83,10 @@ def test_one_of_names_the_choices():
     one_of("cone", "elliptic", ("pyramidal", "elliptic"))
     assert refused(one_of, "cone", "round", ("pyramidal", "elliptic")) \
         == "cone = 'round': expected one of ['pyramidal', 'elliptic']"
+
+
+def test_a_unit_follows_the_value():
+    assert refused(in_range, "init_height", -1.0, 0.25, 0.5, "a trunk height in [0.25, 0.5] m", unit="m") \
+        == "init_height = -1.0 m: expected a trunk height in [0.25, 0.5] m"
+    assert refused(positive, "physics_dt", 0.0, "a physics step > 0 s", unit="s") \
+        == "physics_dt = 0.0 s: expected a physics step > 0 s"

@@ -23,7 +23,7 @@ import numpy as np
 
 from quietpaw.audio.spl import level_db
 from quietpaw.audio.synth import ContactLog, MicConfig, Surface, get_surface, pulse_energies
-from quietpaw.config import ConfigError
+from quietpaw.validate import in_range
 
 
 class LevelSource(Protocol):
@@ -41,8 +41,7 @@ class LevelSource(Protocol):
 
 def check_window(window_s: float) -> float:
     """`window_s` if it is a usable level window (s), else ConfigError naming it."""
-    if not (math.isfinite(window_s) and 0.1 <= window_s <= 30.0):
-        raise ConfigError(f"level window {window_s!r} s: expected 0.1 to 30 s")
+    in_range("level window", window_s, 0.1, 30.0, "a window of 0.1 to 30 s", unit="s")
     return float(window_s)
 
 

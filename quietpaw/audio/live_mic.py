@@ -29,6 +29,7 @@ from quietpaw.audio.level_source import check_window
 from quietpaw.audio.spl import CLIP_LEVEL, Calibration, level_db, load_audio
 from quietpaw.audio.weighting import a_weighting_sos
 from quietpaw.config import ConfigError
+from quietpaw.validate import at_least, positive, require
 
 Clock = Callable[[], float]  # seconds, monotonic
 AUDIO_FILE_SUFFIXES = (".wav", ".flac")  # a --mic naming one of these is played as a virtual input
@@ -160,13 +161,11 @@ class LiveMicConfig:
     def __post_init__(self) -> None:
         check_window(self.window_s)
         for name in ("background_s", "max_lag_s", "start_timeout_s"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ConfigError(f"LiveMicConfig.{name}: {getattr(self, name)!r} s, expected a time > 0")
-        if not (math.isfinite(self.warmup_s) and self.warmup_s >= 0):
-            raise ConfigError(f"LiveMicConfig.warmup_s: {self.warmup_s!r} s, expected a time >= 0")
-        if self.background_s > BACKGROUND_MAX_S:  # the robot waits, lying, while it is measured
-            raise ConfigError(f"background = {self.background_s:g} s: expected at most {BACKGROUND_MAX_S:g} s of "
-                              f"background before the robot moves")
+            positive(f"LiveMicConfig.{name}", getattr(self, name), "a time > 0 s", unit="s")
+        at_least("LiveMicConfig.warmup_s", self.warmup_s, 0.0, "a time >= 0 s", unit="s")
+        # the robot waits, lying, while it is measured
+        require(self.background_s <= BACKGROUND_MAX_S, "background", self.background_s,
+                f"at most {BACKGROUND_MAX_S:g} s of background before the robot moves", unit="s")
 
 
 class LiveMic:

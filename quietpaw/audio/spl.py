@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.audio.weighting import Weighting, apply_weighting, check_weighting
-from quietpaw.config import ConfigError, to_dict
+from quietpaw.config import to_dict
+from quietpaw.validate import at_least, one_of, positive
 
 P_REF_PA = 20e-6  # reference pressure of dB SPL, Pa
 CLIP_LEVEL = 0.999  # |sample| at or above this fraction of full scale counts as clipped
@@ -37,12 +38,9 @@ class SplConfig:
     min_margin_db: float = 3.0  # warn when the recording is less than this above its background, dB
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.window_s) and self.window_s > 0):
-            raise ConfigError(f"window_s: {self.window_s!r} s, expected a positive number of seconds")
-        if self.weighting not in ("Z", "A"):
-            raise ConfigError(f"weighting: {self.weighting!r} is not one of ['Z', 'A']")
-        if not (math.isfinite(self.min_margin_db) and self.min_margin_db >= 0):
-            raise ConfigError(f"min_margin_db: {self.min_margin_db!r} dB, expected a number >= 0")
+        positive("window_s", self.window_s, "a positive number of seconds", unit="s")
+        one_of("weighting", self.weighting, ("Z", "A"))
+        at_least("min_margin_db", self.min_margin_db, 0.0, "a number >= 0 dB", unit="dB")
 
 
 @dataclass(frozen=True)

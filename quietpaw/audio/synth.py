@@ -49,7 +49,8 @@ import numpy as np
 
 from quietpaw.audio.spl import P_REF_PA, Audio, Calibration, SplConfig, SplReport, level_db, measure_spl
 from quietpaw.audio.weighting import Weighting, check_weighting, a_weighting_db
-from quietpaw.config import ConfigError, atomic_write_bytes
+from quietpaw.config import atomic_write_bytes
+from quietpaw.validate import finite, in_range, is_number, positive, require
 
 FEET = ("FL", "FR", "RL", "RR")  # foot order of every (T, 4) array
 SLIDE_TIME_S = 0.1  # T_S: sliding this long at w radiates scrape_efficiency x a touchdown at w (s)
@@ -68,16 +69,11 @@ class Surface:
     scrape_efficiency: float  # sliding for T_S at w: fraction of a touchdown's sound at normal speed w, 1
 
     def __post_init__(self) -> None:
-        for name in ("pulse_s", "plate_mass_kg_m2"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"Surface.{name}: {value!r}, expected a positive number")
-        if not MIN_PULSE_S <= self.pulse_s <= MAX_PULSE_S:
-            raise ConfigError(f"Surface.pulse_s: {self.pulse_s!r} s, expected {MIN_PULSE_S:g} to {MAX_PULSE_S:g} s")
+        in_range("Surface.pulse_s", self.pulse_s, MIN_PULSE_S, MAX_PULSE_S, f"{MIN_PULSE_S:g} to {MAX_PULSE_S:g} s",
+                 unit="s")
+        positive("Surface.plate_mass_kg_m2", self.plate_mass_kg_m2)
         for name in ("radiation_efficiency", "scuff_efficiency", "scrape_efficiency"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0 <= value <= 1):
-                raise ConfigError(f"Surface.{name}: {value!r}, expected a number in [0, 1]")
+            in_range(f"Surface.{name}", getattr(self, name), 0.0, 1.0)
 
 
 # Assumptions. Durations are short enough that an impact's A-weighted energy follows the
@@ -112,15 +108,13 @@ class MicConfig:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "mic_offset_m":
-                if len(value) != 3 or not all(math.isfinite(v) for v in value):
-                    raise ConfigError(f"MicConfig.mic_offset_m: {value!r}, expected 3 finite numbers (m)")
+                require(len(value) == 3 and all(is_number(v) for v in value), "MicConfig.mic_offset_m", value,
+                        "3 finite numbers (m)")
             elif f.name == "background_db":
-                if not math.isfinite(value):
-                    raise ConfigError(f"MicConfig.background_db: {value!r}, expected a finite level in dB")
-            elif not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"MicConfig.{f.name}: {value!r}, expected a positive number")
-        if self.peak_full_scale >= 1:
-            raise ConfigError(f"MicConfig.peak_full_scale: {self.peak_full_scale!r}, expected < 1 (no clipping)")
+                finite("MicConfig.background_db", value, "a finite level in dB")
+            else:
+                positive(f"MicConfig.{f.name}", value)
+        require(self.peak_full_scale < 1, "MicConfig.peak_full_scale", self.peak_full_scale, "< 1 (no clipping)")
 
 
 _ARRAY_SHAPES: dict[str, tuple[int, ...]] = {

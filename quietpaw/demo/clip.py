@@ -12,7 +12,6 @@ is kept so the frames can say so.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -26,6 +25,7 @@ from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 from quietpaw.task.kinematics import quat_rotate_inverse
+from quietpaw.validate import positive, positive_int
 
 
 @dataclass(frozen=True)
@@ -46,12 +46,9 @@ class ClipConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.seconds) and self.seconds > 0):
-            raise ConfigError(f"clip seconds = {self.seconds!r}: expected a positive number of seconds")
-        if isinstance(self.frame_every, bool) or not isinstance(self.frame_every, int) or self.frame_every < 1:
-            raise ConfigError(f"clip frame_every = {self.frame_every!r}: expected a positive integer")
-        if not (math.isfinite(self.window_s) and self.window_s > 0):
-            raise ConfigError(f"clip window_s = {self.window_s!r}: expected a positive number of seconds")
+        positive("clip seconds", self.seconds, "a positive number of seconds")
+        positive_int("clip frame_every", self.frame_every)
+        positive("clip window_s", self.window_s, "a positive number of seconds")
         get_surface(self.surface)
 
 

@@ -17,9 +17,9 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from quietpaw.config import ConfigError
 from quietpaw.demo.clip import Clip, Recording
 from quietpaw.sim import go2
+from quietpaw.validate import integer, is_int, is_number, positive, require
 
 
 @dataclass(frozen=True)
@@ -51,15 +51,13 @@ class RenderConfig:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 64 or value % 2:
-                raise ConfigError(f"render {name} = {value!r}: expected an even number of pixels >= 64")
-        if not (math.isfinite(self.distance_m) and self.distance_m > 0):
-            raise ConfigError(f"render distance_m = {self.distance_m!r}: expected a positive distance in m")
-        if isinstance(self.multisample, bool) or not isinstance(self.multisample, int) or self.multisample < 0:
-            raise ConfigError(f"render multisample = {self.multisample!r}: expected a number of samples >= 0")
+            require(is_int(value) and value >= 64 and value % 2 == 0, f"render {name}", value,
+                    "an even number of pixels >= 64")
+        positive("render distance_m", self.distance_m, "a positive distance in m")
+        integer("render multisample", self.multisample, 0, what="a number of samples >= 0")
         lo, hi = self.meter_db
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ConfigError(f"render meter_db = {self.meter_db!r}: expected (empty, full) dB with empty < full")
+        require(is_number(lo) and is_number(hi) and lo < hi, "render meter_db", self.meter_db,
+                "(empty, full) dB with empty < full")
 
 
 def heading_deg(qpos: np.ndarray) -> float:

@@ -19,7 +19,6 @@ written and `DemoResult.video_note` says why there is no video.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import time
 from collections.abc import Callable
@@ -28,7 +27,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from quietpaw.config import ConfigError, atomic_write_bytes, save_json, to_dict
+from quietpaw.config import atomic_write_bytes, save_json, to_dict
 from quietpaw.demo.clip import ClipConfig, record_clips
 from quietpaw.demo.figures import epsilon_figure, pareto_figure
 from quietpaw.demo.gl import unavailable_reason
@@ -40,6 +39,7 @@ from quietpaw.evaluation.rollout_grid import GridConfig, RunPlan, rollout_grid
 from quietpaw.task.cost import measured_with
 from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.config import EnvConfig
+from quietpaw.validate import finite, positive_int, require
 
 VIDEO_EPSILONS = (1.0, 0.0)  # the clips, in this order: unconstrained, then quietest
 HYPERVOLUME_REF = (1.0, 1.5)  # (normalized cost, tracking error m/s), the report's reference point
@@ -79,15 +79,12 @@ class DemoConfig:
         # The grid's own checks (epsilons in [0, 1], distinct finite speeds, episodes, times, surface).
         GridConfig(epsilons=tuple(self.epsilons), speeds=tuple(self.speeds), episodes=self.episodes,
                    duration_s=self.duration_s, settle_s=self.settle_s, surface=self.surface, seed=self.seed)
-        if self.settle_s >= self.duration_s:
-            raise ConfigError(f"settle_s = {self.settle_s:g} s: expected less than duration_s = {self.duration_s:g} s")
-        if len(self.epsilons) < 2:
-            raise ConfigError(f"epsilons = {list(self.epsilons)}: the demo compares at least two epsilons")
-        if isinstance(self.physics_threads, bool) or not isinstance(self.physics_threads, int) \
-                or self.physics_threads < 1:
-            raise ConfigError(f"physics_threads = {self.physics_threads!r}: expected a positive integer")
-        if self.video_vx is not None and not math.isfinite(self.video_vx):
-            raise ConfigError(f"video_vx = {self.video_vx!r}: expected a finite speed in m/s")
+        require(self.settle_s < self.duration_s, "settle_s", self.settle_s,
+                f"less than duration_s = {self.duration_s:g} s")
+        require(len(self.epsilons) >= 2, "epsilons", list(self.epsilons), "at least two: the demo compares them")
+        positive_int("physics_threads", self.physics_threads)
+        if self.video_vx is not None:
+            finite("video_vx", self.video_vx, "a finite speed in m/s")
 
     @property
     def clip_vx(self) -> float:

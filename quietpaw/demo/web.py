@@ -30,6 +30,7 @@ import numpy as np
 from quietpaw.audio.synth import SURFACES
 from quietpaw.config import ConfigError
 from quietpaw.demo.play import COST_WINDOW_S, PlaySession, format_level
+from quietpaw.validate import positive
 
 FLOOR_RGB = {"hard": (205, 205, 200), "wood": (190, 150, 110), "rubber": (110, 110, 115), "carpet": (150, 160, 190)}
 VISUAL_GROUP = 2  # the menagerie Go2's visual meshes (collision geoms are group 3)
@@ -50,10 +51,7 @@ class WebConfig:
 
     def __post_init__(self) -> None:
         for name in ("frame_hz", "meter_hz", "plot_s", "mesh_cell_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"{'--fps' if name == 'frame_hz' else 'WebConfig.' + name} = {value!r}: expected a "
-                                  "positive number")
+            positive("--fps" if name == "frame_hz" else f"WebConfig.{name}", getattr(self, name))
 
 
 def require_viser() -> None:

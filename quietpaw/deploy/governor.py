@@ -38,6 +38,7 @@ from quietpaw.config import ConfigError
 from quietpaw.deploy.contract import PolicyContract
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.task.cost import CostConfig
+from quietpaw.validate import at_least, in_range, positive, require
 
 PRIOR_SPEED_SLOPE_DB = 29.0  # dB per decade: E_bar ~ v^2.9 measured for the first CNCP policy (SPEC Sec. 2)
 
@@ -58,13 +59,10 @@ class GovernorConfig:
     unreachable_s: float = 1.0  # ... for this long, s
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.target_db) and 0 < self.target_db < 150):
-            raise ConfigError(f"dB target {self.target_db!r}: expected a level in (0, 150) dB(A)")
-        for name in ("kp", "ki", "eps_rate", "speed_rate", "min_speed", "max_error_db", "band_db",
-                     "unreachable_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0) and not (name == "kp" and value == 0):
-                raise ConfigError(f"GovernorConfig.{name}: {value!r}, expected a positive number")
+        in_range("dB target", self.target_db, 0.0, 150.0, "a level in (0, 150) dB(A)", open_lo=True, open_hi=True)
+        at_least("GovernorConfig.kp", self.kp, 0.0)
+        for name in ("ki", "eps_rate", "speed_rate", "min_speed", "max_error_db", "band_db", "unreachable_s"):
+            positive(f"GovernorConfig.{name}", getattr(self, name))
 
 
 @dataclass
@@ -93,8 +91,8 @@ class Governor:
 
     def __post_init__(self) -> None:
         lo, hi = self.epsilon_range
-        if not 0 <= lo < hi <= 1:
-            raise ConfigError(f"the governor needs an epsilon range within [0, 1], got {self.epsilon_range}")
+        require(0 <= lo < hi <= 1, "the governor's epsilon range", self.epsilon_range,
+                "(low, high) within [0, 1] with low < high")
         self.target_db = self.cfg.target_db
 
     def update(self, t: float, level_db: float | None, speed: float) -> GovernorOutput:

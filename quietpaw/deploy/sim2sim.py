@@ -111,11 +111,11 @@ class Sim2SimConfig:
             raise ConfigError("a floor calibration is for the governor: give a dB target with it")
         # The whole-multiple rule of Sim2Sim bounds the physics step from above.
         at_least("physics_dt", self.physics_dt, MIN_PHYSICS_DT,
-                 f"a physics step of at least {MIN_PHYSICS_DT:g} s (the full model is stable at 0.002 s)")
+                 f"a physics step of at least {MIN_PHYSICS_DT:g} s (the full model is stable at 0.002 s)", unit="s")
         in_range("duration_s", self.duration_s, 0.0, MAX_DURATION_S, f"a time in (0, {MAX_DURATION_S:g}] s",
-                 open_lo=True)
+                 open_lo=True, unit="s")
         in_range("settle_s", self.settle_s, 0.0, self.duration_s, f"a time in [0, duration_s = {self.duration_s:g}) s",
-                 open_hi=True)
+                 open_hi=True, unit="s")
         commands = [("vx", self.vx), ("vy", self.vy), ("yaw_rate", self.yaw_rate)]
         commands += [("vx", v) for _, v in self.vx_schedule]
         for name, value in commands:  # what the policies were trained on

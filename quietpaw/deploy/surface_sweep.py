@@ -18,6 +18,7 @@ from quietpaw.config import ConfigError
 from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy
 from quietpaw.deploy.level_model import LevelModel, fit_level_model
 from quietpaw.deploy.sim2sim import CSV_COLUMNS, Sim2Sim, Sim2SimConfig
+from quietpaw.validate import at_least, in_range
 
 
 @dataclass(frozen=True)
@@ -34,10 +35,10 @@ class SweepConfig:
             raise ConfigError(f"a floor sweep needs at least two epsilons and two speeds, got epsilons "
                               f"{list(self.epsilons)} and speeds {list(self.speeds)}")
         for v in self.speeds:
-            if not 0 < v <= COMMAND_LIMITS["vx"]:
-                raise ConfigError(f"sweep speed {v!r} m/s: expected a forward speed in (0, {COMMAND_LIMITS['vx']:g}]")
-        if not (math.isfinite(self.measure_s) and self.measure_s >= 1.0):
-            raise ConfigError(f"measure_s = {self.measure_s!r}: expected at least 1 s per grid point")
+            limit = COMMAND_LIMITS["vx"]
+            in_range("sweep speed", v, 0.0, limit, f"a forward speed in (0, {limit:g}] m/s", open_lo=True,
+                     unit="m/s")
+        at_least("measure_s", self.measure_s, 1.0, "at least 1 s per grid point")
 
 
 def sweep_samples(policy: ExportedPolicy, cfg: SweepConfig, progress=None) -> list[tuple[float, float, float]]:

@@ -35,6 +35,7 @@ from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig, measured_with
 from quietpaw.task.env import Go2Env
 from quietpaw.task.observations import layout_slices
+from quietpaw.validate import at_least, integer, one_of, positive, positive_int, require
 
 DEFAULT_EPSILONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)  # SPEC §4
 DEFAULT_SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25)  # SPEC §4, m/s
@@ -92,24 +93,19 @@ class GridConfig:
         self.speeds = _levels("speeds", self.speeds, "target speed (m/s)")
         if self.terrain is not None:
             check_kind(self.terrain)
-        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
-            raise ConfigError(f"episodes = {self.episodes!r}: expected a positive integer")
-        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ConfigError(f"duration_s = {self.duration_s!r}: expected a positive number of seconds")
-        if self.duration_s is not None and self.duration_s > 600:  # the episodes' bound (EnvConfig), before allocating
-            raise ConfigError(f"duration_s = {self.duration_s!r}: expected at most 600 s per episode")
-        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ConfigError(f"settle_s = {self.settle_s!r}: expected a number of seconds >= 0")
-        if self.checkpoint not in RUN_CHECKPOINTS:
-            raise ConfigError(f"checkpoint = {self.checkpoint!r}: expected one of {list(RUN_CHECKPOINTS)}")
+        positive_int("episodes", self.episodes)
+        if self.duration_s is not None:
+            positive("duration_s", self.duration_s, "a positive number of seconds")
+            # the episodes' bound (EnvConfig), before allocating
+            require(self.duration_s <= 600, "duration_s", self.duration_s, "at most 600 s per episode")
+        at_least("settle_s", self.settle_s, 0.0, "a number of seconds >= 0")
+        one_of("checkpoint", self.checkpoint, RUN_CHECKPOINTS)
         get_surface(self.surface)
         if self.cost_form is not None:
             CostConfig(form=self.cost_form)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"seed = {self.seed!r}: expected an integer >= 0")
-        if self.physics_threads is not None and not (isinstance(self.physics_threads, int)
-                                                     and self.physics_threads > 0):
-            raise ConfigError(f"physics_threads = {self.physics_threads!r}: expected a positive integer or None")
+        integer("seed", self.seed)
+        if self.physics_threads is not None:
+            positive_int("physics_threads", self.physics_threads, "a positive integer or None")
 
 
 def _levels(name: str, values: Sequence[float], what: str) -> tuple[float, ...]:

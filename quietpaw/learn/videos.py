@@ -21,12 +21,12 @@ import queue
 from dataclasses import dataclass
 from pathlib import Path
 
-from quietpaw.config import ConfigError
 from quietpaw.demo.clip import ClipConfig, record_clips
 from quietpaw.demo.render import RenderConfig, recording_frames
 from quietpaw.demo.video_file import gif_bytes, write_video
 from quietpaw.policy.load import LoadedPolicy
 from quietpaw.task.cost import measured_with
+from quietpaw.validate import positive_int
 
 VIDEO_DIR = "videos"  # inside the run directory
 
@@ -48,8 +48,7 @@ class VideoConfig:
     render: RenderConfig = RenderConfig(width=320, height=180, reflection=False, multisample=0)
 
     def __post_init__(self) -> None:
-        if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
-            raise ConfigError(f"video_every = {self.every!r}: expected a positive number of iterations")
+        positive_int("video_every", self.every, "a positive number of iterations")
 
 
 def clip_path_stem(out_dir: Path, iteration: int) -> Path:

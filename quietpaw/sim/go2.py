@@ -109,8 +109,9 @@ class SimConfig:
         in_range("sim.timestep_s", self.timestep_s, 0.0, 0.02, "a physics step in (0, 0.02] s", open_lo=True)
         positive_int("sim.decimation", self.decimation)
         bounds = "(the Go2 bounds a deploy holds a policy to, docs/deployment.md)"
-        in_range("sim.kp", self.kp, *KP_RANGE, f"a gain in [{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] N m/rad {bounds}")
-        in_range("sim.kd", self.kd, *KD_RANGE, f"a gain in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] N m s/rad {bounds}")
+        in_range("sim.kp", self.kp, *KP_RANGE, f"a gain in [{KP_RANGE[0]:g}, {KP_RANGE[1]:g}] {bounds}", unit="N m/rad")
+        in_range("sim.kd", self.kd, *KD_RANGE, f"a gain in [{KD_RANGE[0]:g}, {KD_RANGE[1]:g}] {bounds}",
+                 unit="N m s/rad")
 
 
 def joint_limits() -> np.ndarray:

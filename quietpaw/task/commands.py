@@ -15,6 +15,7 @@ import numpy as np
 
 from quietpaw.config import ConfigError
 from quietpaw.task.gait import GAITS
+from quietpaw.validate import low_high, require
 
 COMMAND_NAMES = ("vx", "vy", "yaw_rate", "gait_frequency", "gait_phase", "gait_offset", "gait_bound",
                  "stance_duration", "swing_height", "body_height")
@@ -58,22 +59,19 @@ class CommandConfig:
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate", "gait_frequency", "stance_duration", "swing_height", "body_height"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ConfigError(f"commands.{name}: low {lo} exceeds high {hi}")
-        if self.gait_frequency[0] <= 0:
-            raise ConfigError(f"commands.gait_frequency must be > 0 Hz, got {self.gait_frequency}")
-        if not (0 < self.stance_duration[0] and self.stance_duration[1] < 1):
-            raise ConfigError(f"commands.stance_duration must lie in (0, 1), got {self.stance_duration}")
+            low_high(f"commands.{name}", getattr(self, name))
+        require(self.gait_frequency[0] > 0, "commands.gait_frequency", self.gait_frequency, "a range > 0 Hz")
+        require(0 < self.stance_duration[0] and self.stance_duration[1] < 1, "commands.stance_duration",
+                self.stance_duration, "a range within (0, 1)")
         unknown = [g for g in self.gaits if g not in GAITS]
         if unknown or not self.gaits:
             raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; "
                               f"expected some of {list(GAITS)}")
-        if self.resample_s <= 0:
-            raise ConfigError(f"commands.resample_s must be > 0 s, got {self.resample_s}")
+        require(self.resample_s > 0, "commands.resample_s", self.resample_s, "a time > 0 s")
         lo, hi = self.curriculum_start_vx
-        if self.curriculum and not (self.vx[0] <= lo <= hi <= self.vx[1]):
-            raise ConfigError(f"commands.curriculum_start_vx {self.curriculum_start_vx} must lie within vx {self.vx}")
+        if self.curriculum:
+            require(self.vx[0] <= lo <= hi <= self.vx[1], "commands.curriculum_start_vx", self.curriculum_start_vx,
+                    f"a range within vx = {self.vx}")
 
 
 class CommandSampler:

@@ -71,9 +71,9 @@ class EnvConfig:
         check_kind(self.terrain)
         in_range("episode_length_s", self.episode_length_s, 0.0, 600.0, "a time in (0, 600] s", open_lo=True)
         in_range("init_height", self.init_height, 0.25, 0.5,
-                 "a trunk height in [0.25, 0.5] m (the feet touch the ground at 0.32 m in the default pose)")
+                 "a trunk height in [0.25, 0.5] m (the feet touch the ground at 0.32 m in the default pose)", unit="m")
         in_range("max_tilt", self.max_tilt, 0.0, math.pi / 2, "a lean in (0, pi/2) rad, as a deploy's safety.max_tilt",
-                 open_lo=True, open_hi=True)
+                 open_lo=True, open_hi=True, unit="rad")
         at_least("stall_s", self.stall_s, 0.0, "a time >= 0 s (0: no stall ends)")
         in_range("stall_fraction", self.stall_fraction, 0.0, 1.0, open_lo=True)
         positive("stall_min_speed", self.stall_min_speed, "a speed > 0 m/s")

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quietpaw.config import ConfigError
 from quietpaw.task.commands import COMMAND_NAMES
+from quietpaw.validate import at_least
 
 ACTOR_TERMS = (("projected_gravity", 3), ("base_ang_vel", 3), ("command", len(COMMAND_NAMES)),
                ("joint_pos", 12), ("joint_vel", 12), ("last_action", 12), ("gait_clock", 4))
@@ -38,8 +38,7 @@ class ObservationConfig:
 
     def __post_init__(self) -> None:
         for name in ("projected_gravity", "base_ang_vel", "joint_pos", "joint_vel"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"observation.{name} noise must be >= 0, got {getattr(self, name)}")
+            at_least(f"observation.{name}", getattr(self, name), 0.0, "a noise scale >= 0")
 
 
 def layout_slices(terms) -> dict[str, slice]:

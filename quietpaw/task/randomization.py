@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quietpaw.config import ConfigError
+from quietpaw.validate import at_least, in_range, integer, low_high, positive, require
 
 
 @dataclass
@@ -52,17 +52,14 @@ class RandomizationConfig:
     def __post_init__(self) -> None:
         for name in ("friction", "restitution", "payload_kg", "motor_strength", "kp_factor", "kd_factor",
                      "gravity_offset"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ConfigError(f"randomization.{name}: low {lo} exceeds high {hi}")
-        if self.friction[0] <= 0:
-            raise ConfigError(f"randomization.friction must be > 0, got {self.friction}")
-        if not (0 <= self.restitution[0] and self.restitution[1] < 1):
-            raise ConfigError(f"randomization.restitution must lie in [0, 1), got {self.restitution}")
-        if self.latency_substeps < 0 or self.push_interval_s <= 0 or self.push_velocity < 0:
-            raise ConfigError("randomization: latency_substeps, push_velocity must be >= 0 and push_interval_s > 0")
-        if not 0 <= self.elliptic_cone_share <= 1:
-            raise ConfigError(f"randomization.elliptic_cone_share must lie in [0, 1], got {self.elliptic_cone_share}")
+            low_high(f"randomization.{name}", getattr(self, name))
+        require(self.friction[0] > 0, "randomization.friction", self.friction, "a range > 0")
+        require(0 <= self.restitution[0] and self.restitution[1] < 1, "randomization.restitution", self.restitution,
+                "a range within [0, 1)")
+        integer("randomization.latency_substeps", self.latency_substeps)
+        positive("randomization.push_interval_s", self.push_interval_s, "a time > 0 s")
+        at_least("randomization.push_velocity", self.push_velocity, 0.0, "a speed >= 0 m/s")
+        in_range("randomization.elliptic_cone_share", self.elliptic_cone_share, 0.0, 1.0)
 
 
 def sample_static(cfg: RandomizationConfig, k: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
