@@ -49,14 +49,15 @@ def speed(sim: SimConfig, num_envs: int = 1024, steps: int = 60) -> float:
     """Bare physics policy steps per second of this model on all cores."""
     from mujoco import batch as mjb
 
+    from quietpaw.robots.go2 import DEFAULT_JOINT_POS
     from quietpaw.sim import go2
 
     model = go2.build_spec(sim).compile()
     b = mjb.Batch(model, num_envs, persistent=True)
     b.reset()
     q = b.bind("qpos")
-    q[:, 2], q[:, 7:] = 0.34, go2.DEFAULT_JOINT_POS
-    b.bind("ctrl")[:] = go2.DEFAULT_JOINT_POS
+    q[:, 2], q[:, 7:] = 0.34, DEFAULT_JOINT_POS
+    b.bind("ctrl")[:] = DEFAULT_JOINT_POS
     b.forward()
     b.step(nstep=sim.decimation * 10)
     t0 = time.perf_counter()

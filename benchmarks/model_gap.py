@@ -24,6 +24,7 @@ from pathlib import Path
 import mujoco
 
 from quietpaw import cli
+from quietpaw.robots.go2 import FEET
 from quietpaw.sim import go2
 
 FULL_FOOT_RADIUS_M = 0.022  # scene.xml's foot spheres (scene_mjx: 0.0175)
@@ -51,7 +52,7 @@ def edited_loader(parts: tuple[str, ...], load=go2.load_spec):
             return load("full")
         spec = load(scene)
         for geom in spec.geoms:
-            if "foot" in parts and geom.name in go2.FEET:  # the foot geoms carry the legs' names
+            if "foot" in parts and geom.name in FEET:  # the foot geoms carry the legs' names
                 geom.size = [FULL_FOOT_RADIUS_M, 0, 0]
         for joint in spec.joints:
             if "frictionloss" in parts and joint.name.endswith("_joint"):

@@ -25,8 +25,10 @@ from unitree_sdk2py.idl.unitree_api.msg.dds_ import (Request_, RequestIdentity_,
 from unitree_sdk2py.idl.unitree_go.msg.dds_ import LowCmd_, LowState_
 from unitree_sdk2py.utils.crc import CRC
 
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, JOINT_NAMES, torque_limits
 from quietpaw.sim import go2
 
+# The robot's motor order, written out as the SDK numbers its motors (not read from the code under test).
 MOTORS = [f"{leg}_{part}_joint" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf")]
 
 
@@ -39,8 +41,8 @@ def main(argv):
     model = go2.torque_motor_model("mjx", 0.002)  # the lighter model: a loaded 2-core machine keeps real time
     data = mujoco.MjData(model)
     qadr, vadr, act = go2.ModelIndex.of(model).joints(MOTORS)
-    default = go2.DEFAULT_JOINT_POS[[go2.JOINT_NAMES.index(n) for n in MOTORS]]
-    limit = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in MOTORS])
+    default = DEFAULT_JOINT_POS[[JOINT_NAMES.index(n) for n in MOTORS]]
+    limit = torque_limits(MOTORS)
     data.qpos[0:3], data.qpos[3:7], data.qpos[qadr] = (0, 0, 0.34), (1, 0, 0, 0), default
     mujoco.mj_forward(model, data)
 

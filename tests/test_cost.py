@@ -8,7 +8,7 @@ import torch
 
 from quietpaw.audio import synth
 from quietpaw.config import ConfigError
-from quietpaw.sim import go2
+from quietpaw.robots import go2
 from quietpaw.sim.engine import State
 from quietpaw.task import cost as cost_mod
 from quietpaw.task.config import EnvConfig

@@ -19,6 +19,7 @@ from torch import nn
 
 from quietpaw.deploy.contract import ContractError, PolicyOutputError, load_exported
 from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+from quietpaw.robots import go2
 
 
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
@@ -76,7 +77,8 @@ def test_messages_round_trip_with_the_robot_type_names():
     assert back.tick == 77 and back.motor_state[3].q == 1.25 and back.imu_state.quaternion == [0.5] * 4
     assert msgs.LowCmd_.__idl_typename__.replace(".", "::") == "unitree_go::msg::dds_::LowCmd_"
     assert msgs.LowState_.__idl_typename__.replace(".", "::") == "unitree_go::msg::dds_::LowState_"
-    assert msgs.MOTOR_JOINTS[:4] == ("FR_hip_joint", "FR_thigh_joint", "FR_calf_joint", "FL_hip_joint")
+    assert [go2.MOTOR_JOINTS[slot] for slot in SLOT_OF_ACTION] == list(go2.JOINT_NAMES)
+    assert len(go2.MOTOR_JOINTS) == go2.NUM_JOINTS <= msgs.NUM_MOTOR_SLOTS
 
 
 def test_wireless_remote_layout():
@@ -345,9 +347,9 @@ def test_controller_refuses_motor_values_the_go2_cannot_take(standing_policy):
 def test_go2_bounds_are_the_robot_models():
     """go2.JOINT_LIMITS are the full Menagerie model's joint ranges (the robot's URDF), and the training
     model is no stricter except where the export narrows it."""
-    from quietpaw.sim import go2
+    from quietpaw.sim.go2 import load_spec
 
-    full, mjx = go2.load_spec("full"), go2.load_spec("mjx")
+    full, mjx = load_spec("full"), load_spec("mjx")
     robot = go2.joint_limits()
     np.testing.assert_allclose(robot, [full.joint(n).range for n in go2.JOINT_NAMES])
     wider = [n for i, n in enumerate(go2.JOINT_NAMES) if mjx.joint(n).range[0] < robot[i, 0]]
@@ -368,7 +370,6 @@ def test_link_maps_motors_by_name_and_sends_nothing_non_finite():
 
     from quietpaw.deploy.go2_bridge import DdsLink
     from quietpaw.deploy.safety import JointCommand
-    from quietpaw.sim import go2
 
     link = DdsLink(DOMAIN + 4, "lo", go2.JOINT_NAMES)
     dp = link.participant  # the robot's side, in the same participant (one Domain per id and process)
@@ -504,8 +505,6 @@ def test_dds_bridge_stands_up_follows_the_remote_and_damps_when_tipped_over(stan
     # In the hold, each motor slot is commanded its own joint's default: the hips' signs differ between
     # left and right legs, so a lost FR, FL, RR, RL reorder commands every hip 0.2 rad off.
     holding = trace[np.argmin(np.abs(trace[:, 0] - (t0 + 2.2))), 6:18]
-    from quietpaw.sim import go2
-
     np.testing.assert_allclose(holding[SLOT_OF_ACTION], go2.DEFAULT_JOINT_POS, atol=1e-6)
     log = _log(tmp_path / "b.csv")
     modes = [row["mode"] for row in log]

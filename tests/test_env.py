@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from quietpaw.config import ConfigError
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, JOINT_NAMES
 from quietpaw.sim import go2
 from quietpaw.sim.engine import State
 from quietpaw.sim.mujoco_batch import MujocoBatchEngine
@@ -24,13 +25,13 @@ def quiet_cfg(**kw) -> EnvConfig:
 def standing_state(n: int, height: float) -> State:
     z = np.zeros((n, 3))
     return State(np.tile([0.0, 0.0, height], (n, 1)), np.tile([1.0, 0, 0, 0], (n, 1)), z, z.copy(),
-                 np.tile(go2.DEFAULT_JOINT_POS, (n, 1)), np.zeros((n, 12)))
+                 np.tile(DEFAULT_JOINT_POS, (n, 1)), np.zeros((n, 12)))
 
 
 def test_standing_go2_stays_up_and_feet_carry_its_weight():
     eng = MujocoBatchEngine(go2.SimConfig(), 2, num_threads=1)
     eng.set_state(np.arange(2), standing_state(2, 0.33))
-    targets = np.tile(go2.DEFAULT_JOINT_POS, (2, 1))
+    targets = np.tile(DEFAULT_JOINT_POS, (2, 1))
     forces = []
     for _ in range(250):  # 5 s at 50 Hz
         sub = eng.step(targets)
@@ -141,7 +142,7 @@ def test_observation_layout_shapes_and_values():
     assert (o[:, sl["projected_gravity"]][:, 2] < -0.9).all()  # standing upright
     assert np.abs(o[:, sl["gait_clock"]]).max() <= 1.0
     st = env.engine.state()
-    np.testing.assert_allclose(o[:, sl["joint_pos"]], st.joint_pos - go2.DEFAULT_JOINT_POS, atol=1e-6)
+    np.testing.assert_allclose(o[:, sl["joint_pos"]], st.joint_pos - DEFAULT_JOINT_POS, atol=1e-6)
     # the critic sees the actor's observation first, then the privileged terms
     np.testing.assert_allclose(s.critic_obs[:, :env.num_obs], s.obs)
     cmd = o[:, sl["command"]]
@@ -232,7 +233,7 @@ def test_env_config_gives_the_action_mapping_and_command_defaults_the_export_wri
     from quietpaw.deploy.export import env_contract
 
     cfg = EnvConfig(action_scale=0.3, hip_scale=0.5)
-    hips = [i for i, n in enumerate(go2.JOINT_NAMES) if n.endswith("_hip_joint")]
+    hips = [i for i, n in enumerate(JOINT_NAMES) if n.endswith("_hip_joint")]
     assert np.allclose(cfg.joint_action_scale[hips], 0.15) and np.allclose(np.delete(cfg.joint_action_scale, hips), 0.3)
     env = Go2Env(cfg, 2, num_threads=1)
     try:
@@ -305,7 +306,7 @@ def test_elliptic_cone_environments_step_as_a_model_compiled_with_that_cone(monk
         eng.set_state(np.arange(eng.num_envs), standing_state(eng.num_envs, 0.30))
         for k in range(60):  # a 3 Hz joint wave: feet lift, land and slide
             wave = 0.3 * np.sin(2 * np.pi * 3 * k * 0.02 + np.arange(12))
-            eng.step(np.tile(go2.DEFAULT_JOINT_POS + wave, (eng.num_envs, 1)))
+            eng.step(np.tile(DEFAULT_JOINT_POS + wave, (eng.num_envs, 1)))
         return eng.state().joint_pos
 
     mixed = MujocoBatchEngine(go2.SimConfig(), 2, num_threads=1)

@@ -18,7 +18,7 @@ from quietpaw.deploy.export import export_policy, export_run, random_observation
 from quietpaw.policy.config import NetworkConfig, make_train_config
 from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import Runner
-from quietpaw.sim import go2
+from quietpaw.robots import go2
 from quietpaw.task.env import Go2Env
 
 NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)

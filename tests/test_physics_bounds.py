@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from quietpaw.config import ConfigError
-from quietpaw.sim import go2
+from quietpaw.robots import go2
 from quietpaw.task.config import EnvConfig
 
 from cli_errors import one_line_error as refused

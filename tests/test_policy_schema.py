@@ -8,7 +8,7 @@ import pytest
 
 from quietpaw.deploy.contract import SCHEMA_PATH, TERM_SIZES
 from quietpaw.policy.methods import METHODS
-from quietpaw.sim.go2 import JOINT_NAMES
+from quietpaw.robots.go2 import JOINT_NAMES, NUM_FEET, NUM_JOINTS
 from quietpaw.task import cost
 
 SCHEMA = json.loads(SCHEMA_PATH.read_text())
@@ -32,7 +32,30 @@ def test_observation_term_names_are_the_contracts():
 
 
 def test_joint_names_and_joint_array_widths_are_the_go2s():
+    """The schema's joints are the robot description's, in action order, and every per-joint array
+    (named or not) is NUM_JOINTS wide, every per-foot one NUM_FEET."""
     joints = PROPS["joint_names"]
-    assert sorted(joints["items"]["enum"]) == sorted(JOINT_NAMES)
-    per_joint = [joints, *SCHEMA["$defs"].values(), PROPS["kd"]]
-    assert [(a["minItems"], a["maxItems"]) for a in per_joint] == [(len(JOINT_NAMES),) * 2] * len(per_joint)
+    assert joints["items"]["enum"] == list(JOINT_NAMES)
+    per_joint = [joints, *SCHEMA["$defs"].values(), PROPS["kd"], PROPS["joint_limits"]]
+    assert [(a["minItems"], a["maxItems"]) for a in per_joint] == [(NUM_JOINTS,) * 2] * len(per_joint)
+    offsets = PROPS["gait"]["properties"]["foot_phase_offsets"]
+    assert (offsets["minItems"], offsets["maxItems"]) == (NUM_FEET,) * 2
+
+
+def test_every_fixed_width_array_of_the_schema_is_checked_here():
+    """A new per-joint or per-foot array in the schema must be added to the test above: the fixed widths
+    outside it are the [lower, upper] pairs and the epsilon range."""
+    def widths(node, path=""):
+        if isinstance(node, dict):
+            if node.get("minItems") is not None and node.get("minItems") == node.get("maxItems"):
+                yield path, node["minItems"]
+            for key, value in node.items():
+                yield from widths(value, f"{path}/{key}")
+        elif isinstance(node, list):
+            for i, value in enumerate(node):
+                yield from widths(value, f"{path}[{i}]")
+    checked = {"/$defs/joint_array", "/$defs/positive_joint_array", "/properties/joint_names", "/properties/kd",
+               "/properties/joint_limits", "/properties/gait/properties/foot_phase_offsets"}
+    pairs = {"/properties/joint_limits/items", "/properties/epsilon_range/oneOf[1]"}
+    assert {path for path, _ in widths(SCHEMA)} == checked | pairs
+    assert {n for path, n in widths(SCHEMA) if path in pairs} == {2}

@@ -12,7 +12,7 @@ from quietpaw.cli import main
 from quietpaw.config import ConfigError
 from quietpaw.deploy.contract import ContractError, load_exported
 from quietpaw.deploy.sim2sim import CSV_COLUMNS, Sim2Sim, Sim2SimConfig, parse_schedule, run_sim2sim, transfer_table
-from quietpaw.sim import go2
+from quietpaw.robots import go2
 
 GO2_WEIGHT = 15.21 * 9.81  # N
 REPO = Path(__file__).resolve().parents[1]
@@ -35,7 +35,7 @@ def test_actuators_are_torque_motors_with_the_motor_limits(standing_policy):
     assert sim.decimation == 10 and m.opt.timestep == pytest.approx(0.002)
     np.testing.assert_array_equal(m.actuator_gainprm[:, 0], 1.0)
     np.testing.assert_array_equal(m.actuator_biasprm[:, :3], 0.0)
-    limits = [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES]
+    limits = go2.torque_limits()
     np.testing.assert_allclose(m.actuator_ctrlrange[sim.act, 1], limits)
 
 

@@ -50,9 +50,9 @@ import numpy as np
 from quietpaw.audio.spl import P_REF_PA, Audio, Calibration, SplConfig, SplReport, level_db, measure_spl
 from quietpaw.audio.weighting import Weighting, check_weighting, a_weighting_db
 from quietpaw.config import atomic_write_bytes
+from quietpaw.robots.go2 import NUM_FEET
 from quietpaw.validate import finite, in_range, is_number, positive, require
 
-FEET = ("FL", "FR", "RL", "RR")  # foot order of every (T, 4) array
 SLIDE_TIME_S = 0.1  # T_S: sliding this long at w radiates scrape_efficiency x a touchdown at w (s)
 MIN_SCRAPE_SPEED = 0.05  # m/s: slower sliding (the creep of a standing foot in soft contact) is silent
 MIN_PULSE_S, MAX_PULSE_S = 5e-5, 0.1  # Hertzian durations are clipped to this range (s)
@@ -117,11 +117,11 @@ class MicConfig:
         require(self.peak_full_scale < 1, "MicConfig.peak_full_scale", self.peak_full_scale, "< 1 (no clipping)")
 
 
-_ARRAY_SHAPES: dict[str, tuple[int, ...]] = {
-    "normal_speed": (4,),
-    "touchdown_tangential": (4,),
-    "slide_speed": (4,),
-    "foot_pos": (4, 3),
+_ARRAY_SHAPES: dict[str, tuple[int, ...]] = {  # per substep; feet in `robots.go2.FEET` order
+    "normal_speed": (NUM_FEET,),
+    "touchdown_tangential": (NUM_FEET,),
+    "slide_speed": (NUM_FEET,),
+    "foot_pos": (NUM_FEET, 3),
     "base_pos": (3,),
 }
 _SPEEDS = ("normal_speed", "touchdown_tangential", "slide_speed")
@@ -130,7 +130,7 @@ LOG_FIELDS = tuple(_ARRAY_SHAPES)  # the array fields of a ContactLog, in order
 
 @dataclass(frozen=True)
 class ContactLog:
-    """Per-physics-substep foot events of one rollout (feet FL, FR, RL, RR), as `quietpaw.task.cost`
+    """Per-physics-substep foot events of one rollout (feet `robots.go2.FEET`: FL, FR, RL, RR), as `quietpaw.task.cost`
     computes them (`FootEvents`), with the foot and trunk positions."""
 
     dt: float  # physics substep, s
@@ -254,9 +254,9 @@ def pulses(log: ContactLog, surface: Surface | str = "hard", mic: MicConfig = Mi
     mic_pos = log.base_pos + np.asarray(mic.mic_offset_m)
     r = np.maximum(np.linalg.norm(log.foot_pos - mic_pos[:, None, :], axis=-1), mic.min_distance_m)  # (T, 4)
     radiation = mic.air_density_kg_m3 / (2 * math.pi * surface.plate_mass_kg_m2 * r)  # Pa per N
-    # A substep does not say when in it a foot landed: feet are spread over it, a quarter apart,
+    # A substep does not say when in it a foot landed: feet are spread over it, evenly apart,
     # so that simultaneous touchdowns of a trot's diagonal pair do not add up coherently.
-    t = (np.arange(log.num_substeps) * log.dt)[:, None] + (np.arange(4) + 0.5) * log.dt / 4
+    t = (np.arange(log.num_substeps) * log.dt)[:, None] + (np.arange(NUM_FEET) + 0.5) * log.dt / NUM_FEET
     kinds = ((log.normal_speed, 1.0), (log.touchdown_tangential, surface.scuff_efficiency),
              (log.slide_speed, surface.scrape_efficiency * log.dt / SLIDE_TIME_S))
     parts = []

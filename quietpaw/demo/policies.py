@@ -32,7 +32,7 @@ TRAIN_HINT = ("train one with `quietpaw train --method cncp --terrain flat` (wri
               "--policy runs/cncp-flat-s0, or place its checkpoint at "
               f"{SHIPPED_POLICY / SHIPPED_CHECKPOINT} beside its config.json")
 
-# obs [B, num_obs] (raw actor observation), epsilon [B] -> actions [B, 12]
+# obs [B, num_obs] (raw actor observation), epsilon [B] -> actions [B, NUM_JOINTS] (`quietpaw.robots.go2`)
 Controller = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 

@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from quietpaw.config import ConfigError
-from quietpaw.sim import go2
+from quietpaw.robots import go2
+from quietpaw.robots.go2 import JOINT_NAMES, NUM_FEET, NUM_JOINTS
 from quietpaw.task.commands import CommandConfig
 
 FORMAT = "quietpaw-policy/1"
 SCHEMA_PATH = Path(__file__).with_name("schema") / "policy.schema.json"
 ONNX_FILE, JSON_FILE = "policy.onnx", "policy.json"
-GO2_JOINTS = go2.JOINT_NAMES  # action order of every QuietPaw policy (FL, FR, RL, RR; hip, thigh, calf)
 
 # What the Go2 itself allows; policy.json may be stricter, never wider (SPEC Sec. 5, "joint and torque
 # limits"): the joint limits and the action-scale bound are the robot's own (`go2.JOINT_LIMITS`,
@@ -62,8 +62,8 @@ COMMAND_RANGES = {**{name: tuple(getattr(CommandConfig, name)) for name in ("vx"
                                                                           "body_height")},
                   **{name: (0.0, 1.0) for name in ("gait_phase", "gait_offset", "gait_bound")}}
 # Sizes of the fixed-size observation terms; `command` has len(command_names), `epsilon` 1 or 10.
-TERM_SIZES = {"base_lin_vel": 3, "base_ang_vel": 3, "projected_gravity": 3, "joint_pos": 12, "joint_vel": 12,
-              "last_action": 12, "gait_clock": 4}
+TERM_SIZES = {"base_lin_vel": 3, "base_ang_vel": 3, "projected_gravity": 3, "joint_pos": NUM_JOINTS,
+              "joint_vel": NUM_JOINTS, "last_action": NUM_JOINTS, "gait_clock": NUM_FEET}
 EPSILON_SIZES = (1, 10)
 VELOCITY_COMMANDS = ("vx", "vy", "yaw_rate")
 
@@ -82,20 +82,20 @@ class PolicyContract:
 
     method: str
     joint_names: tuple[str, ...]
-    default_joint_pos: np.ndarray  # (12,) rad
-    action_scale: np.ndarray  # (12,) rad per unit action
+    default_joint_pos: np.ndarray  # (NUM_JOINTS,) rad
+    action_scale: np.ndarray  # (NUM_JOINTS,) rad per unit action
     action_clip: float
-    kp: np.ndarray  # (12,) N m / rad
-    kd: np.ndarray  # (12,) N m s / rad
-    torque_limits: np.ndarray  # (12,) N m
-    joint_limits: np.ndarray  # (12, 2) rad
+    kp: np.ndarray  # (NUM_JOINTS,) N m / rad
+    kd: np.ndarray  # (NUM_JOINTS,) N m s / rad
+    torque_limits: np.ndarray  # (NUM_JOINTS,) N m
+    joint_limits: np.ndarray  # (NUM_JOINTS, 2) rad
     control_dt: float  # s
     observation: tuple[tuple[str, int], ...]
     history_length: int
     command_names: tuple[str, ...]
     command_defaults: np.ndarray
     gait_frequency_hz: float
-    foot_phase_offsets: np.ndarray  # (4,) FL, FR, RL, RR
+    foot_phase_offsets: np.ndarray  # (NUM_FEET,) FL, FR, RL, RR
     epsilon_range: tuple[float, float] | None
     noise_cost: dict
 
@@ -173,11 +173,11 @@ def validate_metadata(data: dict, source: str = "policy.json") -> PolicyContract
         raise ContractError(f"{source}: {bad[0]} = {bad[1]}: expected a finite number")
     names = data.get("joint_names")
     if isinstance(names, list):
-        missing = [n for n in GO2_JOINTS if n not in names]
-        unknown = [n for n in names if n not in GO2_JOINTS]
+        missing = [n for n in JOINT_NAMES if n not in names]
+        unknown = [n for n in names if n not in JOINT_NAMES]
         if missing or unknown:
-            raise ContractError(f"{source}: joint_names lacks {missing} and has unknown {unknown}; expected the 12 "
-                                f"Go2 joints {list(GO2_JOINTS)} in action order")
+            raise ContractError(f"{source}: joint_names lacks {missing} and has unknown {unknown}; expected the "
+                                f"{NUM_JOINTS} Go2 joints {list(JOINT_NAMES)} in action order")
     errors = _schema_errors(data)
     if errors:
         raise ContractError(f"{source} does not match the schema: " + "; ".join(errors[:5]))
@@ -248,9 +248,9 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
     within a 1/go2.ACTION_REACH of the joint's range, control_dt in CONTROL_DT_RANGE, every command default in
     its training range (`COMMAND_RANGES`) and the gait clock at the gait frequency commanded. Called on
     every load and again by the Go2 bridge before DDS opens (SPEC Sec. 5, "safety first")."""
-    if tuple(c.joint_names) != GO2_JOINTS:  # every array of the file and the graph's outputs are in this order
+    if tuple(c.joint_names) != JOINT_NAMES:  # every array of the file and the graph's outputs are in this order
         raise ContractError(f"{source}: joint_names {list(c.joint_names)} are out of order; expected the Go2's "
-                            f"action order {list(GO2_JOINTS)}")
+                            f"action order {list(JOINT_NAMES)}")
     arrays = {"default_joint_pos": c.default_joint_pos, "action_scale": c.action_scale, "kp": c.kp, "kd": c.kd,
               "torque_limits": c.torque_limits, "joint_limits": c.joint_limits, "control_dt": c.control_dt,
               "action_clip": c.action_clip}
@@ -259,8 +259,8 @@ def check_go2_bounds(c: PolicyContract, source: str = "policy") -> None:
         if not np.isfinite(value).all():
             raise ContractError(f"{source}: {field_name} = {value.tolist()}: expected finite numbers")
     robot = go2.joint_limits()
-    torque = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in GO2_JOINTS])
-    for i, name in enumerate(GO2_JOINTS):
+    torque = go2.torque_limits()
+    for i, name in enumerate(JOINT_NAMES):
         lo, hi = c.joint_limits[i]
         if lo < robot[i, 0] or hi > robot[i, 1]:
             raise ContractError(f"{source}: joint_limits of {name} [{lo:g}, {hi:g}] rad are wider than the Go2's "
@@ -401,12 +401,12 @@ class ExportedPolicy:
     def __init__(self, contract: PolicyContract, session, directory: Path) -> None:
         self.contract, self.session, self.directory = contract, session, directory
         self._history: deque[np.ndarray] = deque(maxlen=contract.history_length)
-        self.last_action = np.zeros(12)
+        self.last_action = np.zeros(NUM_JOINTS)
 
     def reset(self) -> None:
         """Start an episode: no history, last action zero."""
         self._history.clear()
-        self.last_action = np.zeros(12)
+        self.last_action = np.zeros(NUM_JOINTS)
 
     def gait_clock(self, t: float) -> np.ndarray:
         """sin(2 pi phase_i), phase_i = (t f + offset_i) mod 1, t the time since start (s)."""
@@ -439,14 +439,14 @@ class ExportedPolicy:
         return np.concatenate(self._history)[None].astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Actions (B, 12) for observations (B, obs_dim); PolicyOutputError if any is not finite."""
+        """Actions (B, NUM_JOINTS) for observations (B, obs_dim); PolicyOutputError if any is not finite."""
         actions = self.session.run(["actions"], {"obs": np.asarray(obs, dtype=np.float32)})[0].astype(np.float64)
         if not np.isfinite(actions).all():
             raise PolicyOutputError(f"policy {self.directory} produced non-finite actions {actions.tolist()}")
         return actions
 
     def step(self, t: float, measured: Measured, command: np.ndarray, epsilon: float | None) -> np.ndarray:
-        """One policy step: joint targets (12,) in action order, rad."""
+        """One policy step: joint targets (NUM_JOINTS,) in action order, rad."""
         action = self.act(self.observation(t, measured, command, epsilon))[0]
         self.last_action = action
         return self.contract.default_joint_pos + self.contract.action_scale * action
@@ -454,7 +454,8 @@ class ExportedPolicy:
     def nominal(self) -> Measured:
         """The standing robot at rest in the default pose."""
         zeros = np.zeros(3)
-        return Measured(self.contract.default_joint_pos.copy(), np.zeros(12), zeros, np.array([0.0, 0.0, -1.0]), zeros)
+        return Measured(self.contract.default_joint_pos.copy(), np.zeros(NUM_JOINTS), zeros, np.array([0.0, 0.0, -1.0]),
+                        zeros)
 
 
 def _check_onnx_shapes(session, contract: PolicyContract, path: Path) -> None:
@@ -462,7 +463,7 @@ def _check_onnx_shapes(session, contract: PolicyContract, path: Path) -> None:
     if [i.name for i in inputs] != ["obs"] or [o.name for o in outputs] != ["actions"]:
         raise ContractError(f"{path}: inputs {[i.name for i in inputs]} and outputs {[o.name for o in outputs]}; "
                             f"expected one input 'obs' and one output 'actions'")
-    for tensor, width in ((inputs[0], contract.obs_dim), (outputs[0], 12)):
+    for tensor, width in ((inputs[0], contract.obs_dim), (outputs[0], NUM_JOINTS)):
         shape = tensor.shape
         if tensor.type != "tensor(float)" or len(shape) != 2 or shape[1] != width:
             raise ContractError(f"{path}: {tensor.name} is {tensor.type} {shape}; expected float32 [batch, {width}] "

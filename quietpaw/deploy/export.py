@@ -3,7 +3,7 @@
 (everything a deploy program needs; the contract of `quietpaw.deploy.contract`).
 
 The graph takes `obs` = [actor observation (raw SI, `env.obs_layout`), epsilon copies] as float32
-[batch, obs_dim] and returns `actions` float32 [batch, 12]: the deterministic actor output
+[batch, obs_dim] and returns `actions` float32 [batch, NUM_JOINTS]: the deterministic actor output
 clipped to +- clip_actions. The epsilon copies (1, or 10 for R&C) enter the actor as given, so
 an R&C client must repeat epsilon itself, as in training.
 """
@@ -28,7 +28,8 @@ from quietpaw.deploy.contract import (FORMAT, JSON_FILE, ONNX_FILE, ContractErro
                                      validate_metadata)
 from quietpaw.policy.load import RUN_CHECKPOINTS, LoadedPolicy, load_policy, run_checkpoint
 from quietpaw.outputs import Output, check_outputs
-from quietpaw.sim import go2
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, JOINT_NAMES, NUM_JOINTS, joint_limits, torque_limits
+from quietpaw.sim.go2 import load_spec
 from quietpaw.task import gait
 from quietpaw.task.commands import COMMAND_NAMES, PHASE, OFFSET, BOUND, FREQ
 from quietpaw.task.config import EnvConfig
@@ -37,7 +38,7 @@ EXPORT_TOLERANCE = 1e-4  # max |onnxruntime - torch| accepted by the post-export
 
 
 class ExportGraph(nn.Module):
-    """obs [B, num_obs + copies] -> clipped deterministic actions [B, 12]."""
+    """obs [B, num_obs + copies] -> clipped deterministic actions [B, NUM_JOINTS]."""
 
     def __init__(self, policy: LoadedPolicy) -> None:
         super().__init__()
@@ -78,12 +79,12 @@ def env_contract(env: EnvConfig) -> dict:
     joints and their pose, the action mapping, the PD gains, the control period and the command
     defaults. `policy_metadata` writes them; `quietpaw play` checks an export against them."""
     return {
-        "joint_names": list(go2.JOINT_NAMES),
-        "default_joint_pos": go2.DEFAULT_JOINT_POS.tolist(),
+        "joint_names": list(JOINT_NAMES),
+        "default_joint_pos": DEFAULT_JOINT_POS.tolist(),
         "action_scale": env.joint_action_scale.tolist(),
         "action_clip": float(env.clip_actions),
-        "kp": [float(env.sim.kp)] * 12,
-        "kd": [float(env.sim.kd)] * 12,
+        "kp": [float(env.sim.kp)] * NUM_JOINTS,
+        "kd": [float(env.sim.kd)] * NUM_JOINTS,
         "control_dt": float(env.policy_dt),
         "history_length": 1,
         "command_defaults": env.command_defaults.tolist(),
@@ -97,9 +98,9 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
     copies = policy.conditioning.actor_copies
     defaults = np.array(fixed["command_defaults"])
     offsets = gait.foot_offsets(defaults[None, PHASE], defaults[None, OFFSET], defaults[None, BOUND])[0]
-    spec = go2.load_spec(env.sim.scene)
-    trained = np.array([spec.joint(n).range for n in go2.JOINT_NAMES])
-    robot = go2.joint_limits()  # never wider than the robot's (scene_mjx lets the rear thighs swing further)
+    spec = load_spec(env.sim.scene)
+    trained = np.array([spec.joint(n).range for n in JOINT_NAMES])
+    robot = joint_limits()  # never wider than the robot's (scene_mjx lets the rear thighs swing further)
     limits = np.stack([np.maximum(trained[:, 0], robot[:, 0]), np.minimum(trained[:, 1], robot[:, 1])], axis=1)
     observation = [{"name": n, "size": s} for n, s in policy.obs_layout]
     if copies:
@@ -113,7 +114,7 @@ def policy_metadata(policy: LoadedPolicy) -> dict:
         "action_clip": fixed["action_clip"],
         "kp": fixed["kp"],
         "kd": fixed["kd"],
-        "torque_limits": [go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES],
+        "torque_limits": torque_limits().tolist(),
         "joint_limits": limits.tolist(),
         "control_dt": fixed["control_dt"],
         "observation": observation,

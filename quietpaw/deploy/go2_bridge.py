@@ -48,6 +48,7 @@ from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPol
 from quietpaw.deploy.governor import GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.deploy.safety import JointCommand, RateLimit, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
+from quietpaw.robots.go2 import MOTOR_JOINTS
 from quietpaw.validate import at_least, in_range, integer, positive
 
 if TYPE_CHECKING:
@@ -312,7 +313,7 @@ class DdsLink:
         offered = Qos(Policy.Reliability.Reliable(duration(milliseconds=5)), Policy.History.KeepLast(1))
         self.state_reader = DataReader(dp, Topic(dp, msgs.LOWSTATE_TOPIC, msgs.LowState_), qos=newest)
         self.cmd_writer = DataWriter(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_), qos=offered)
-        self.slots = [msgs.MOTOR_JOINTS.index(n) for n in joint_names]  # action index -> motor slot, by name
+        self.slots = [MOTOR_JOINTS.index(n) for n in joint_names]  # action index -> motor slot, by name
         self._rpc: dict[str, tuple] = {}
         self._request_id = time.monotonic_ns()
         self.latest: RobotState | None = None

@@ -34,9 +34,10 @@ initial value 0xFFFFFFFF, no reflection, no final xor, each word fed most signif
 first. That equals CRC-32/MPEG-2 over the words written big-endian, which is what `crc32_core`
 below computes, byte-wise with a table.
 
-**Motors.** Slots 0..11 of `motor_cmd` / `motor_state` are FR, FL, RR, RL, each hip (0), thigh
-(1), calf (2); slots 12..19 are unused. `MOTOR_JOINTS` names them with the MuJoCo joint names so
-every mapping to a policy's action order is made by name.
+**Motors.** Of the `NUM_MOTOR_SLOTS` slots of `motor_cmd` / `motor_state`, the first
+`robots.go2.NUM_JOINTS` drive the legs FR, FL, RR, RL, each hip (0), thigh (1), calf (2); the rest
+are unused. `robots.go2.MOTOR_JOINTS` names them with the MuJoCo joint names so every mapping to a
+policy's action order is made by name.
 
 **Wireless remote** (`wireless_remote`, 40 bytes): head u8[2], a u16 of key bits (bit 0..15:
 R1, L1, start, select, R2, L2, F1, F2, A, B, X, Y, up, right, down, left), then f32 lx, rx, ry,
@@ -59,8 +60,8 @@ LOWSTATE_TOPIC = "rt/lowstate"
 API_CHECK_MODE, API_RELEASE_MODE = 1001, 1003  # service "motion_switcher"
 API_STAND_DOWN = 1005  # service "sport"
 
-NUM_MOTOR_SLOTS = 20
-MOTOR_JOINTS = tuple(f"{leg}_{part}_joint" for leg in ("FR", "FL", "RR", "RL") for part in ("hip", "thigh", "calf"))
+NUM_MOTOR_SLOTS = 20  # motor_cmd / motor_state entries of LowCmd_ / LowState_, fixed by the IDL
+NUM_LED_BYTES = 12  # LowCmd_ led u8[12], fixed by the IDL (not the joint count)
 HEAD = (0xFE, 0xEF)
 LEVEL_LOW = 0xFF  # level_flag of low-level (joint) control
 MODE_SERVO = 0x01  # motor mode: closed-loop FOC servo
@@ -107,7 +108,7 @@ class LowCmd_(idl.IdlStruct, typename="unitree_go.msg.dds_.LowCmd_"):
         default_factory=lambda: [MotorCmd_() for _ in range(NUM_MOTOR_SLOTS)])
     bms_cmd: BmsCmd_ = field(default_factory=BmsCmd_)
     wireless_remote: t.array[t.uint8, 40] = _zeros(40)
-    led: t.array[t.uint8, 12] = _zeros(12)
+    led: t.array[t.uint8, NUM_LED_BYTES] = _zeros(NUM_LED_BYTES)
     fan: t.array[t.uint8, 2] = _zeros(2)
     gpio: t.uint8 = 0
     reserve: t.uint32 = 0

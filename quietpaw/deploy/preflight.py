@@ -43,7 +43,7 @@ def run_preflight(policy: ExportedPolicy, velocity: tuple[float, float, float], 
         result = Sim2Sim(policy, cfg).run(on_step=lambda t: actions.append(policy.last_action.copy()))
     finally:
         policy.reset()
-    targets = c.default_joint_pos + c.action_scale * np.array(actions).reshape(-1, 12)
+    targets = c.default_joint_pos + c.action_scale * np.array(actions).reshape(-1, len(c.joint_names))
     rate = np.abs(np.diff(np.vstack([c.default_joint_pos, targets]), axis=0)) / c.control_dt
     return PreflightResult(len(actions) * c.control_dt, result.fell, float(np.abs(actions).max(initial=0.0)),
                            float(rate.max(initial=0.0)))

@@ -75,14 +75,16 @@ class JointCommand:
 
     @staticmethod
     def pd(q: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> "JointCommand":
-        zeros = np.zeros(12)
-        return JointCommand(np.asarray(q, dtype=np.float64), zeros, np.asarray(kp, float), np.asarray(kd, float), zeros)
+        q = np.asarray(q, dtype=np.float64)
+        zeros = np.zeros_like(q)
+        return JointCommand(q, zeros, np.asarray(kp, float), np.asarray(kd, float), zeros)
 
     @staticmethod
     def damping(q: np.ndarray, kd: float) -> "JointCommand":
         """No stiffness, only damping: the robot sinks down slowly instead of going limp."""
-        zeros = np.zeros(12)
-        return JointCommand(np.asarray(q, dtype=np.float64), zeros, zeros.copy(), np.full(12, float(kd)), zeros.copy())
+        q = np.asarray(q, dtype=np.float64)
+        zeros = np.zeros_like(q)
+        return JointCommand(q, zeros, zeros.copy(), np.full_like(q, float(kd)), zeros.copy())
 
     @property
     def is_damping(self) -> bool:

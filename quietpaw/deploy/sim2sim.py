@@ -30,11 +30,11 @@ from quietpaw.config import ConfigError, save_csv
 from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy, Measured, projected_gravity
 from quietpaw.deploy.governor import Governor, GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
+from quietpaw.robots.go2 import FEET
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
 from quietpaw.validate import at_least, in_range
 
-FEET = go2.FEET
 CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")
                + tuple(f"force_{f}" for f in FEET) + tuple(f"touchdown_{f}" for f in FEET)
                + ("cost", "tracking_error", "level_db", "target_db", "vx_request", "unreachable"))

@@ -33,6 +33,7 @@ from quietpaw.deploy import go2_msgs as msgs
 from quietpaw.deploy.contract import projected_gravity
 from quietpaw.deploy.safety import tilt
 from quietpaw.deploy.sim2sim import Schedule, parse_schedule
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, JOINT_NAMES, MOTOR_JOINTS, NUM_JOINTS, torque_limits
 from quietpaw.sim import go2
 from quietpaw.validate import integer
 
@@ -109,11 +110,11 @@ class SimGo2:
         self.model = go2.torque_motor_model(cfg.scene, cfg.physics_dt)
         self.data = mujoco.MjData(self.model)
         ix = go2.ModelIndex.of(self.model)
-        order = [go2.JOINT_NAMES.index(n) for n in msgs.MOTOR_JOINTS]  # motor slot -> model joint, by name
-        self.qpos_adr, self.qvel_adr, self.act = ix.joints(msgs.MOTOR_JOINTS)
+        order = [JOINT_NAMES.index(n) for n in MOTOR_JOINTS]  # motor slot -> model joint, by name
+        self.qpos_adr, self.qvel_adr, self.act = ix.joints(MOTOR_JOINTS)
         self.contact, self.base = ix.contact, ix.base_body
-        self.limit = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in msgs.MOTOR_JOINTS])
-        self.default = go2.DEFAULT_JOINT_POS[order]
+        self.limit = torque_limits(MOTOR_JOINTS)
+        self.default = DEFAULT_JOINT_POS[order]
         self.report = _Report()
         # sport mode: active, standing; its pose target moves to LYING_POSE on StandDown
         self.sport_active = True
@@ -153,7 +154,7 @@ class SimGo2:
         if self.sport_active:
             tau = SPORT_KP * (self._sport_target(t) - q) - SPORT_KD * dq
         elif self.cmd is None:
-            tau = np.zeros(12)  # released, no command yet: motors off
+            tau = np.zeros(NUM_JOINTS)  # released, no command yet: motors off
         else:
             q_cmd, dq_cmd, kp, kd, tau_ff = self.cmd
             tau = (np.where(np.abs(q_cmd) < 1e9, kp * (q_cmd - q), 0.0)
@@ -172,7 +173,7 @@ class SimGo2:
             if self.sport_active:
                 self.report.ignored_in_sport_mode += 1
                 continue
-            motors = msg.motor_cmd[:12]
+            motors = msg.motor_cmd[:NUM_JOINTS]  # the joints' slots; the rest are unused
             self.cmd = tuple(np.array([getattr(mc, k) for mc in motors], dtype=np.float64)
                              for k in ("q", "dq", "kp", "kd", "tau"))
             r = self.report
@@ -209,7 +210,7 @@ class SimGo2:
         d = self.data
         s = msgs.LowState_()
         q, dq, tau = d.qpos[self.qpos_adr], d.qvel[self.qvel_adr], d.ctrl[self.act]
-        for k in range(12):
+        for k in range(NUM_JOINTS):
             m = s.motor_state[k]
             m.mode, m.q, m.dq, m.tau_est = msgs.MODE_SERVO, float(q[k]), float(dq[k]), float(tau[k])
         quat = d.qpos[3:7]
@@ -255,7 +256,7 @@ class SimGo2:
                 self._publish(t)
             if t >= next_trace:
                 kp, kd = (float(self.cmd[2].mean()), float(self.cmd[3].mean())) if self.cmd else (math.nan, math.nan)
-                q_cmd = self.cmd[0].tolist() if self.cmd else [math.nan] * 12
+                q_cmd = self.cmd[0].tolist() if self.cmd else [math.nan] * NUM_JOINTS
                 r.trace.append([round(t, 4), float(d.qpos[2]), float(d.qvel[0]), tilt(projected_gravity(d.qpos[3:7])),
                                 kp, kd, *q_cmd])
                 next_trace += cfg.trace_every_s

@@ -26,6 +26,7 @@ import torch
 
 from quietpaw.config import ConfigError
 from quietpaw.evaluation.rollout_grid import DEFAULT_SPEEDS, GridConfig, plan_run, rollout_grid
+from quietpaw.robots.go2 import JOINT_NAMES, NUM_JOINTS
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.env import Go2Env
@@ -36,15 +37,15 @@ TROT_FREQUENCY_HZ = 3.0
 
 
 def trot_actions(t: np.ndarray, amplitude: float, freq: float = 2.0) -> np.ndarray:
-    """Diagonal-pair trot as actions (steps, 12), joints FL, FR, RL, RR x (hip, thigh, calf):
-    thighs swing, calves fold while a foot is in the air; FL with RR, FR with RL."""
-    a = np.zeros((t.size, 12))
+    """Diagonal-pair trot as actions (steps, NUM_JOINTS) in `JOINT_NAMES` order: thighs swing, calves
+    fold while a foot is in the air; FL with RR, FR with RL."""
+    a = np.zeros((t.size, NUM_JOINTS))
     phase = 2 * np.pi * freq * t
-    for leg, sign in ((0, 1), (1, -1), (2, -1), (3, 1)):
+    for leg, sign in (("FL", 1), ("FR", -1), ("RL", -1), ("RR", 1)):
         swing = sign * np.sin(phase)
         lift = np.maximum(swing, 0.0)
-        a[:, 3 * leg + 1] = amplitude * (0.5 * swing - lift)  # thigh
-        a[:, 3 * leg + 2] = amplitude * 2.0 * lift  # calf
+        a[:, JOINT_NAMES.index(f"{leg}_thigh_joint")] = amplitude * (0.5 * swing - lift)
+        a[:, JOINT_NAMES.index(f"{leg}_calf_joint")] = amplitude * 2.0 * lift
     return a
 
 

@@ -2,8 +2,8 @@
 
 Task code (commands, observations, rewards, the noise cost) talks to the physics only
 through `Engine`, so a GPU engine can replace the MuJoCo CPU batch without touching it.
-All arrays are numpy, batched over environments, joints in the canonical order of
-`quietpaw.sim.go2.JOINT_NAMES`, feet in the order `FEET` (FL, FR, RL, RR).
+All arrays are numpy, batched over environments, joints in the action order of
+`quietpaw.robots.go2.JOINT_NAMES` (NUM_JOINTS of them), feet in the order `FEET` (FL, FR, RL, RR).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class State:
     base_pos: (N, 3) world position of the trunk (m). base_quat: (N, 4) orientation, wxyz.
     base_lin_vel: (N, 3) world-frame linear velocity (m/s).
     base_ang_vel: (N, 3) body-frame angular velocity (rad/s).
-    joint_pos: (N, 12) joint angles (rad). joint_vel: (N, 12) joint speeds (rad/s).
+    joint_pos: (N, NUM_JOINTS) joint angles (rad). joint_vel: (N, NUM_JOINTS) joint speeds (rad/s).
     """
 
     base_pos: np.ndarray
@@ -65,7 +65,7 @@ class Engine(Protocol):
     physics_dt: float
     mass: float  # robot mass (kg)
     nominal_friction: float  # foot sliding friction before randomization
-    joint_range: np.ndarray  # (12, 2) joint limits (rad), canonical order
+    joint_range: np.ndarray  # (NUM_JOINTS, 2) joint limits (rad), action order
 
     def state(self) -> State:
         """The current state of all environments."""
@@ -78,7 +78,7 @@ class Engine(Protocol):
         """Add a world-frame velocity (k, 3) to the trunks of environments `ids`."""
 
     def step(self, targets: np.ndarray, latency: np.ndarray | None = None) -> Substeps:
-        """Advance one policy step towards joint targets (N, 12); the first latency[i]
+        """Advance one policy step towards joint targets (N, NUM_JOINTS); the first latency[i]
         substeps of env i still track its previous targets."""
 
     def ground_height(self, xy: np.ndarray) -> np.ndarray:

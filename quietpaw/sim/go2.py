@@ -11,10 +11,8 @@ the robot QuietPaw trains and evaluates:
   (contact found + net force), a `framelinvel` and a `framepos` sensor on the foot site;
 - the chosen terrain.
 
-Canonical joint order (actions, joint observations, exported policies): legs FL, FR, RL,
-RR, each hip, thigh, calf -- the qpos order of both Menagerie models. The full model's
-actuators and the real robot's motors are ordered FR, FL, RR, RL; everything here maps
-by name.
+The robot's own facts (joint and foot order, limits, default pose) are `quietpaw.robots.go2`;
+this module maps the model to them by name.
 """
 
 from __future__ import annotations
@@ -25,12 +23,10 @@ import mujoco
 import numpy as np
 
 from quietpaw.config import ConfigError
+from quietpaw.robots.go2 import FEET, JOINT_NAMES, KD_RANGE, KP_RANGE, TORQUE_LIMITS, joint_part
 from quietpaw.sim import terrain as terrain_mod
 from quietpaw.validate import in_range, one_of, positive_int
 
-FEET = ("FL", "FR", "RL", "RR")
-JOINT_PARTS = ("hip", "thigh", "calf")
-JOINT_NAMES = tuple(f"{leg}_{part}_joint" for leg in FEET for part in JOINT_PARTS)
 SCENES = {"mjx": "scene_mjx", "full": "scene"}
 CONES = ("scene", "elliptic")  # SimConfig.cone: the scene's own friction cone, or elliptic everywhere
 # Solver iterations (iterations, ls_iterations) per scene; 0 keeps the file's own. On
@@ -47,35 +43,8 @@ SCENE_SOLVER = {"mjx": (3, 5), "full": (0, 0)}
 ELLIPTIC_SOLVER = (30, 30)
 # Bodies whose contact with anything ends an episode (a fall or a kneel).
 TOUCH_BODIES = ("base",) + tuple(f"{leg}_{part}" for leg in FEET for part in ("hip", "thigh"))
-
-# The PD gains the Go2 takes (N m/rad, N m s/rad): training and deploy hold to the same (`deploy.contract`).
-KP_RANGE = (5.0, 100.0)
-KD_RANGE = (0.1, 5.0)
-# Real Go2 motor torque limits (N m), from the full Menagerie model's motor ctrlrange.
-TORQUE_LIMITS = {"hip": 23.7, "thigh": 23.7, "calf": 45.43}
 # Foot sphere centre relative to the calf body (m), as in both Menagerie models.
 FOOT_OFFSET = (-0.002, 0.0, -0.213)
-# The Go2's joint limits (rad): the robot's URDF as carried by the full Menagerie model (scene.xml); the rear
-# thighs reach -0.5236 forward, not the -1.5708 of scene_mjx (tests check both against the model).
-JOINT_LIMITS = {"hip": (-1.0472, 1.0472), "front_thigh": (-1.5708, 3.4907), "rear_thigh": (-0.5236, 4.5379),
-                "calf": (-2.7227, -0.83776)}
-# One unit of action moves a joint at most a quarter of its range (the trained scale is 0.25 rad, 0.125 on
-# the hips: an eighth of the calf's 1.89 rad range and of the hip's 2.09); 8x the trained scale makes the
-# simulated Go2 fall 0.5 s after the policy takes over. Training and deploy hold to the same
-# (`action_scale_fault`).
-ACTION_REACH = 4.0
-
-# Default standing pose (rad), canonical order. Measured (4 s settle, dt 0.005, Kp 25 /
-# Kd 0.6): the Menagerie `home` pose (0, 0.9, -1.8) sags to a 0.20 m trunk height; this
-# pose (hips +-0.1 outward, thighs 0.8 front / 1.0 rear, calves -1.5) stands at 0.25 m on
-# scene_mjx and 0.27 m on the full scene, upright, PD sag <= 0.25 rad. See docs/environment.md.
-DEFAULT_JOINT_POS = np.array(
-    [0.1, 0.8, -1.5,  # FL
-     -0.1, 0.8, -1.5,  # FR
-     0.1, 1.0, -1.5,  # RL
-     -0.1, 1.0, -1.5],  # RR
-    dtype=np.float64,
-)
 
 
 @dataclass
@@ -114,27 +83,6 @@ class SimConfig:
                  unit="N m s/rad")
 
 
-def joint_limits() -> np.ndarray:
-    """(12, 2) the Go2's joint limits (rad) in `JOINT_NAMES` order, from JOINT_LIMITS."""
-    def part(name: str) -> str:
-        leg, joint = name.split("_")[:2]
-        return f"{'front' if leg[0] == 'F' else 'rear'}_thigh" if joint == "thigh" else joint
-    return np.array([JOINT_LIMITS[part(n)] for n in JOINT_NAMES])
-
-
-def action_scale_fault(scale: np.ndarray) -> str | None:
-    """What is wrong with the radians per unit action `scale` (12,) in `JOINT_NAMES` order, or None: each
-    must lie in (0, a 1/ACTION_REACH of the joint's range]. Training (`EnvConfig`) and an exported
-    policy.json (`deploy.contract.check_go2_bounds`) are held to this one bound."""
-    robot = joint_limits()
-    for name, value, (lo, hi) in zip(JOINT_NAMES, np.asarray(scale, dtype=np.float64), robot):
-        reach = (hi - lo) / ACTION_REACH
-        if not 0 < value <= reach:
-            return (f"action_scale of {name} = {value:g} rad: expected a scale in (0, {reach:.3g}] rad, a "
-                    f"1/{ACTION_REACH:g} of the Go2's joint range [{lo:g}, {hi:g}] rad")
-    return None
-
-
 def load_spec(scene: str) -> mujoco.MjSpec:
     """The unedited Menagerie Go2 scene as an MjSpec ("mjx" or "full")."""
     import mujoco_menagerie
@@ -171,7 +119,7 @@ def build_spec(sim: SimConfig, terrain: str = "flat",
     for sensor in list(spec.sensors):
         spec.delete(sensor)
     for name in JOINT_NAMES:
-        part = name.split("_")[1]
+        part = joint_part(name)
         joint = spec.joint(name)
         lo, hi = joint.range
         act = spec.add_actuator(name=name.removesuffix("_joint"), target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -232,13 +180,13 @@ def torque_motor_model(scene: str, timestep_s: float) -> mujoco.MjModel:
 class ModelIndex:
     """Addresses in a compiled model, found by name (never by position)."""
 
-    joint_qpos: np.ndarray  # (12,) qpos address of each canonical joint
-    joint_qvel: np.ndarray  # (12,) qvel address of each canonical joint
-    actuator: np.ndarray  # (12,) actuator id driving each canonical joint
-    contact: np.ndarray  # (4, 4) sensordata slice per foot: found, fx, fy, fz
-    foot_vel: np.ndarray  # (4, 3) sensordata addresses of each foot's world velocity
-    foot_pos: np.ndarray  # (4, 3) sensordata addresses of each foot's world position
-    foot_geom: np.ndarray  # (4,) foot geom ids
+    joint_qpos: np.ndarray  # (NUM_JOINTS,) qpos address of each joint, `JOINT_NAMES` order
+    joint_qvel: np.ndarray  # (NUM_JOINTS,) qvel address of each joint
+    actuator: np.ndarray  # (NUM_JOINTS,) actuator id driving each joint
+    contact: np.ndarray  # (NUM_FEET, 4) sensordata slice per foot: found, fx, fy, fz
+    foot_vel: np.ndarray  # (NUM_FEET, 3) sensordata addresses of each foot's world velocity
+    foot_pos: np.ndarray  # (NUM_FEET, 3) sensordata addresses of each foot's world position
+    foot_geom: np.ndarray  # (NUM_FEET,) foot geom ids
     touch: np.ndarray  # (len(TOUCH_BODIES),) sensordata address of each body's contact `found`
     base_body: int
     floor_geom: int

@@ -14,6 +14,7 @@ import numpy as np
 from mujoco import batch as mjb
 
 from quietpaw.config import ConfigError
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, JOINT_NAMES
 from quietpaw.sim import go2, terrain as terrain_mod
 from quietpaw.sim.engine import State, Substeps
 
@@ -58,7 +59,7 @@ class MujocoBatchEngine:
         self.physics_dt = sim.timestep_s
         self.mass = self.index.mass
         self.nominal_friction = float(self.model.geom_friction[self.index.foot_geom[0], 0])
-        self.joint_range = np.array([self.model.joint(n).range for n in go2.JOINT_NAMES])
+        self.joint_range = np.array([self.model.joint(n).range for n in JOINT_NAMES])
         self.heightmap = terrain_mod.HeightMap(terrain, rough)
         self.batch = mjb.Batch(self.model, num_envs, nthread=num_threads or 0, persistent=True)
         self._qpos = self.batch.bind("qpos")
@@ -67,7 +68,7 @@ class MujocoBatchEngine:
         ix = self.index
         self._jq, self._jv, self._act = ix.joint_qpos, ix.joint_qvel, ix.actuator
         self._control = np.zeros((num_envs, self.decimation, self.model.nu))
-        self._targets = np.tile(go2.DEFAULT_JOINT_POS, (num_envs, 1))
+        self._targets = np.tile(DEFAULT_JOINT_POS, (num_envs, 1))
         self._record_out = None
         self._ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
         # Nominal per-actuator PD parameters, scaled per environment by randomize().

@@ -26,7 +26,7 @@ def bench_env(cfg: EnvConfig, num_envs: int, steps: int, num_threads: int | None
     env.reset()
     rng = torch.Generator().manual_seed(seed)
     per_block = steps // blocks
-    actions = [torch.randn(num_envs, 12, generator=rng) * 0.5 for _ in range(per_block)]
+    actions = [torch.randn(num_envs, env.num_actions, generator=rng) * 0.5 for _ in range(per_block)]
     for a in actions[:5]:  # warm-up
         env.step(a)
     batch = env.engine.batch  # type: ignore[attr-defined]  # the MuJoCo CPU engine's batch

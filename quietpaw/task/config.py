@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quietpaw.config import ConfigError
-from quietpaw.sim.go2 import JOINT_PARTS, SimConfig, action_scale_fault
+from quietpaw.robots.go2 import JOINT_PARTS, NUM_JOINTS, action_scale_fault
+from quietpaw.sim.go2 import SimConfig
 from quietpaw.sim.terrain import TerrainConfig, check_kind
 from quietpaw.task.commands import CommandConfig, CommandSampler
 from quietpaw.task.cost import CostConfig
@@ -106,9 +107,9 @@ class EnvConfig:
 
     @property
     def joint_action_scale(self) -> np.ndarray:
-        """Radians per unit action of each joint (12,), in `go2.JOINT_NAMES` order: action_scale,
-        times hip_scale for the hip joints."""
-        scale = np.full(12, self.action_scale)
+        """Radians per unit action of each joint (NUM_JOINTS,), in `robots.go2.JOINT_NAMES` order:
+        action_scale, times hip_scale for the hip joints."""
+        scale = np.full(NUM_JOINTS, self.action_scale)
         scale[JOINT_PARTS.index("hip")::len(JOINT_PARTS)] *= self.hip_scale
         return scale
 

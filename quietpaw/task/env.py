@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from quietpaw.config import ConfigError
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, NUM_JOINTS, torque_limits
 from quietpaw.sim import go2
 from quietpaw.sim.engine import Engine, State, Substeps
 from quietpaw.task import commands as C
@@ -64,13 +65,13 @@ class Go2Env:
         self.critic_layout = self.obs_layout + list(observations.PRIVILEGED_TERMS)
         self.num_obs = sum(s for _, s in self.obs_layout)
         self.num_critic_obs = sum(s for _, s in self.critic_layout)
-        self.num_actions = 12
-        self.default_joint_pos = go2.DEFAULT_JOINT_POS.copy()
+        self.num_actions = NUM_JOINTS
+        self.default_joint_pos = DEFAULT_JOINT_POS.copy()
         self.action_scale = cfg.joint_action_scale
         lo, hi = engine.joint_range.T
         mid, half = (lo + hi) / 2, (hi - lo) / 2 * cfg.rewards.soft_joint_limit
         self.joint_lo, self.joint_hi = mid - half, mid + half
-        self.torque_limit = np.array([go2.TORQUE_LIMITS[n.split("_")[1]] for n in go2.JOINT_NAMES])
+        self.torque_limit = torque_limits()
         self.reward_names = tuple(cfg.rewards.scales())
         self.gait_scales: dict[str, float] = {}
         self._fixed_command: np.ndarray | None = None
@@ -80,10 +81,10 @@ class Go2Env:
         self.commands = np.zeros((N, len(C.COMMAND_NAMES)))
         self.clock = np.zeros(N)
         self.foot_offsets = np.zeros((N, 4))
-        self.actions = np.zeros((N, 12))
-        self.last_actions = np.zeros((N, 12))
-        self.last_last_actions = np.zeros((N, 12))
-        self.last_joint_vel = np.zeros((N, 12))
+        self.actions = np.zeros((N, NUM_JOINTS))
+        self.last_actions = np.zeros((N, NUM_JOINTS))
+        self.last_last_actions = np.zeros((N, NUM_JOINTS))
+        self.last_joint_vel = np.zeros((N, NUM_JOINTS))
         self.prev_contact = np.zeros((N, 4), dtype=bool)
         self.prev_foot_vel = np.zeros((N, 4, 3))
         self.foot_force = np.zeros((N, 4))
@@ -187,13 +188,13 @@ class Go2Env:
 
     # -- internals ---------------------------------------------------------------------
     def _check_actions(self, actions: torch.Tensor) -> tuple[np.ndarray, int]:
-        """The actions as float64 (N, 12), non-finite entries zeroed and all clipped to +- clip_actions;
+        """The actions as float64 (N, NUM_JOINTS), non-finite entries zeroed and all clipped to +- clip_actions;
         and how many environments had a NaN or infinite action."""
         if isinstance(actions, torch.Tensor):
             actions = actions.detach().cpu().numpy()
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 12):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {a.shape}")
+        if a.shape != (self.num_envs, NUM_JOINTS):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
         finite = np.isfinite(a)
         clip = self.cfg.clip_actions
         return np.clip(np.where(finite, a, 0.0), -clip, clip), int((~finite).any(axis=1).sum())
@@ -213,7 +214,7 @@ class Go2Env:
         return self.stall_time >= cfg.stall_s - 1e-9
 
     def _simulate(self, targets: np.ndarray) -> tuple[Substeps, State]:
-        """Step the physics with joint targets (N, 12); the substeps and the state after them, with the
+        """Step the physics with joint targets (N, NUM_JOINTS); the substeps and the state after them, with the
         NaNs of diverged environments (reset at the end of this step) kept out of every statistic."""
         sub = self.engine.step(targets, self.latency if self.cfg.randomization.enabled else None)
         st = self.engine.state()
@@ -306,11 +307,11 @@ class Go2Env:
         yaw = rng.uniform(-np.pi, np.pi, k)
         quat = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
         z = self.engine.ground_height(xy[:, None])[:, 0] + cfg.init_height
-        joint_pos = self.default_joint_pos + rng.uniform(-0.1, 0.1, (k, 12))
+        joint_pos = self.default_joint_pos + rng.uniform(-0.1, 0.1, (k, NUM_JOINTS))
         lin_vel = np.zeros((k, 3))
         lin_vel[:, :2] = rng.uniform(-0.2, 0.2, (k, 2))
         self.engine.set_state(ids, State(np.column_stack([xy, z]), quat, lin_vel, np.zeros((k, 3)), joint_pos,
-                                         np.zeros((k, 12))))
+                                         np.zeros((k, NUM_JOINTS))))
         for arr in (self.actions, self.last_actions, self.last_last_actions, self.last_joint_vel,
                     self.prev_foot_vel, self.foot_force):
             arr[ids] = 0.0

@@ -3,9 +3,10 @@
 Observations are raw SI quantities; the learner's running normalizer scales them, so an
 exported policy takes exactly what a robot measures. Actor terms, in order:
 projected_gravity (3), base_ang_vel (3, rad/s, body), command (10, `COMMAND_NAMES`),
-joint_pos (12, rad, q - default), joint_vel (12, rad/s), last_action (12, raw network
-output), gait_clock (4, sin 2 pi phase_i). The critic adds base_lin_vel (3, m/s, body),
-foot_force (4, N), friction (1), payload (1, kg) and base_height (1, m above ground).
+joint_pos (NUM_JOINTS, rad, q - default), joint_vel (NUM_JOINTS, rad/s), last_action
+(NUM_JOINTS, raw network output), gait_clock (NUM_FEET, sin 2 pi phase_i). The critic adds
+base_lin_vel (3, m/s, body), foot_force (NUM_FEET, N), friction (1), payload (1, kg) and
+base_height (1, m above ground).
 Epsilon is appended by the learner's conditioning, not here.
 """
 
@@ -15,12 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quietpaw.robots.go2 import NUM_FEET, NUM_JOINTS
 from quietpaw.task.commands import COMMAND_NAMES
 from quietpaw.validate import at_least
 
 ACTOR_TERMS = (("projected_gravity", 3), ("base_ang_vel", 3), ("command", len(COMMAND_NAMES)),
-               ("joint_pos", 12), ("joint_vel", 12), ("last_action", 12), ("gait_clock", 4))
-PRIVILEGED_TERMS = (("base_lin_vel", 3), ("foot_force", 4), ("friction", 1), ("payload", 1), ("base_height", 1))
+               ("joint_pos", NUM_JOINTS), ("joint_vel", NUM_JOINTS), ("last_action", NUM_JOINTS),
+               ("gait_clock", NUM_FEET))
+PRIVILEGED_TERMS = (("base_lin_vel", 3), ("foot_force", NUM_FEET), ("friction", 1), ("payload", 1),
+                    ("base_height", 1))
 
 
 @dataclass

@@ -103,15 +103,15 @@ class RewardInputs:
     foot_pos_yaw: np.ndarray  # (N, 4, 2) foot xy relative to the base, in the yaw frame
     phases: np.ndarray  # (N, 4)
     desired_contact: np.ndarray  # (N, 4)
-    joint_pos: np.ndarray  # (N, 12)
-    joint_vel: np.ndarray  # (N, 12)
-    joint_acc: np.ndarray  # (N, 12)
-    torques: np.ndarray  # (N, 12)
-    actions: np.ndarray  # (N, 12) this, previous and the one before
+    joint_pos: np.ndarray  # (N, NUM_JOINTS)
+    joint_vel: np.ndarray  # (N, NUM_JOINTS)
+    joint_acc: np.ndarray  # (N, NUM_JOINTS)
+    torques: np.ndarray  # (N, NUM_JOINTS)
+    actions: np.ndarray  # (N, NUM_JOINTS) this, previous and the one before
     last_actions: np.ndarray
     last_last_actions: np.ndarray
     collision: np.ndarray  # (N,) number of hip bodies touching
-    joint_lo: np.ndarray  # (12,) soft limits
+    joint_lo: np.ndarray  # (NUM_JOINTS,) soft limits
     joint_hi: np.ndarray
 
 
