@@ -1,6 +1,8 @@
 """The range checks of the config dataclasses (`quietpaw.validate`): what each takes and refuses, and its
 one-line message naming the value and what was expected."""
 
+import dataclasses
+import importlib
 import math
 
 import numpy as np
@@ -90,3 +92,52 @@ def test_a_unit_follows_the_value():
         == "init_height = -1.0 m: expected a trunk height in [0.25, 0.5] m"
     assert refused(positive, "physics_dt", 0.0, "a physics step > 0 s", unit="s") \
         == "physics_dt = 0.0 s: expected a physics step > 0 s"
+
+
+SURFACE = "quietpaw.audio.synth:Surface"
+# (config class, the values it needs, one bad value, the field its message names); one case per class.
+BAD_VALUES = [
+    ("quietpaw.policy.config:PPOConfig", {}, {"clip": 0.0}, "ppo.clip"),
+    ("quietpaw.policy.config:LagrangeConfig", {}, {"d_delay": True}, "lagrange.d_delay"),
+    ("quietpaw.policy.config:NetworkConfig", {}, {"sf_dim": 0}, "network.sf_dim"),
+    ("quietpaw.policy.config:ProbeConfig", {}, {"settle_s": 10.0}, "probe.settle_s"),
+    ("quietpaw.policy.config:TrainConfig", {}, {"seed": -1}, "seed"),
+    ("quietpaw.sim.go2:SimConfig", {}, {"timestep_s": 0.0}, "sim.timestep_s"),
+    ("quietpaw.sim.terrain:TerrainConfig", {}, {"amplitude_m": math.nan}, "terrain.amplitude_m"),
+    ("quietpaw.task.cost:CostConfig", {}, {"e_ref": math.inf}, "cost.e_ref"),
+    ("quietpaw.task.config:EnvConfig", {}, {"init_height": 0.1}, "init_height"),
+    ("quietpaw.task.curriculum:CurriculumConfig", {}, {"width_fraction": 0.0}, "curriculum.width_fraction"),
+    ("quietpaw.task.commands:CommandConfig", {}, {"vx": (1.0, -1.0)}, "commands.vx"),
+    ("quietpaw.task.observations:ObservationConfig", {}, {"joint_vel": -0.1}, "observation.joint_vel"),
+    ("quietpaw.task.randomization:RandomizationConfig", {}, {"elliptic_cone_share": math.nan},
+     "randomization.elliptic_cone_share"),
+    ("quietpaw.deploy.safety:SafetyConfig", {}, {"max_tilt": math.pi / 2}, "safety.max_tilt"),
+    ("quietpaw.deploy.sim2sim:Sim2SimConfig", {}, {"physics_dt": 0.0}, "physics_dt"),
+    ("quietpaw.deploy.go2_bridge:BridgeConfig", {}, {"domain_id": 232}, "domain_id"),
+    ("quietpaw.deploy.sim_robot:SimRobotConfig", {}, {"lose_answers": -1}, "lose_answers"),
+    ("quietpaw.deploy.governor:GovernorConfig", {"target_db": 60.0}, {"ki": 0.0}, "GovernorConfig.ki"),
+    ("quietpaw.deploy.surface_sweep:SweepConfig", {}, {"measure_s": 0.5}, "measure_s"),
+    ("quietpaw.evaluation.rollout_grid:GridConfig", {}, {"episodes": 0}, "episodes"),
+    ("quietpaw.audio.live_mic:LiveMicConfig", {}, {"warmup_s": -1.0}, "LiveMicConfig.warmup_s"),
+    ("quietpaw.audio.spl:SplConfig", {}, {"min_margin_db": -1.0}, "min_margin_db"),
+    (SURFACE, {}, {"radiation_efficiency": 1.5}, "Surface.radiation_efficiency"),
+    ("quietpaw.audio.synth:MicConfig", {}, {"peak_full_scale": 1.0}, "MicConfig.peak_full_scale"),
+    ("quietpaw.demo.clip:ClipConfig", {}, {"frame_every": 1.5}, "clip frame_every"),
+    ("quietpaw.demo.render:RenderConfig", {}, {"width": 63}, "render width"),
+    ("quietpaw.demo.runner:DemoConfig", {}, {"physics_threads": 0}, "physics_threads"),
+    ("quietpaw.demo.web:WebConfig", {"host": "127.0.0.1", "port": 8080}, {"plot_s": math.inf}, "WebConfig.plot_s"),
+    ("quietpaw.learn.videos:VideoConfig", {"every": 1}, {"every": 0}, "video_every"),
+]
+
+
+@pytest.mark.parametrize("target, needs, bad, name", BAD_VALUES, ids=[case[0].split(":")[1] for case in BAD_VALUES])
+def test_a_bad_value_of_each_config_is_one_line_naming_the_field(target, needs, bad, name):
+    module, cls_name = target.split(":")
+    cls = getattr(importlib.import_module(module), cls_name)
+    if target == SURFACE:
+        needs = dataclasses.asdict(importlib.import_module(module).get_surface("hard"))
+    cls(**needs)  # the values it needs are good on their own
+    with pytest.raises(ConfigError) as info:
+        cls(**{**needs, **bad})
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(f"{name} = ") and ": expected " in message, message
