@@ -19,7 +19,7 @@ from quietpaw.policy.networks import Actor, ObservationNormalizer
 
 
 class PolicyModule(nn.Module):
-    """[raw observations [B, num_obs], epsilon [B, 1]] -> deterministic actions [B, 12].
+    """[raw observations [B, num_obs], epsilon [B, 1]] -> deterministic actions [B, NUM_JOINTS] (`quietpaw.robots.go2`).
 
     Normalization is inside, so the module (and an ONNX export of it) takes the env's raw
     actor observations. Unconditioned methods accept and ignore epsilon.

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from quietpaw.config import ConfigError
-from quietpaw.robots.go2 import DEFAULT_JOINT_POS, NUM_JOINTS, torque_limits
+from quietpaw.robots.go2 import DEFAULT_JOINT_POS, NUM_FEET, NUM_JOINTS, torque_limits
 from quietpaw.sim import go2
 from quietpaw.sim.engine import Engine, State, Substeps
 from quietpaw.task import commands as C
@@ -80,14 +80,14 @@ class Go2Env:
         # per-environment task state
         self.commands = np.zeros((N, len(C.COMMAND_NAMES)))
         self.clock = np.zeros(N)
-        self.foot_offsets = np.zeros((N, 4))
+        self.foot_offsets = np.zeros((N, NUM_FEET))
         self.actions = np.zeros((N, NUM_JOINTS))
         self.last_actions = np.zeros((N, NUM_JOINTS))
         self.last_last_actions = np.zeros((N, NUM_JOINTS))
         self.last_joint_vel = np.zeros((N, NUM_JOINTS))
-        self.prev_contact = np.zeros((N, 4), dtype=bool)
-        self.prev_foot_vel = np.zeros((N, 4, 3))
-        self.foot_force = np.zeros((N, 4))
+        self.prev_contact = np.zeros((N, NUM_FEET), dtype=bool)
+        self.prev_foot_vel = np.zeros((N, NUM_FEET, 3))
+        self.foot_force = np.zeros((N, NUM_FEET))
         self.episode_steps = np.zeros(N, dtype=np.int64)
         self.stall_speed = np.zeros(N)  # smoothed trunk speed along the velocity command (m/s)
         self.stall_time = np.zeros(N)  # how long it has stayed below the stall threshold (s)
