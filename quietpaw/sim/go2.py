@@ -4,8 +4,8 @@ Loads `unitree_go2` from MuJoCo Menagerie (through `mujoco-menagerie`) and edits
 the robot QuietPaw trains and evaluates:
 
 - joint-space PD position actuators, Kp = 25 N m/rad, Kd = 0.6 N m s/rad (the paper's
-  hardware gains), torque limits of the real motors (hip/thigh 23.7 N m, calf 45.43 N m,
-  as in the full model), one actuator per joint in the canonical order below;
+  hardware gains), the real motors' torque limits (`robots.go2.TORQUE_LIMITS`), one actuator
+  per joint in action order (`robots.go2.JOINT_NAMES`);
 - physics step 0.005 s;
 - a foot site per calf (the full model lacks them) and per foot: a `contact` sensor
   (contact found + net force), a `framelinvel` and a `framepos` sensor on the foot site;
