@@ -353,5 +353,6 @@ def test_a_speed_reference_puts_epsilon_at_the_same_level_below_the_reference_at
 
 
 def test_an_unknown_reference_is_refused_in_one_line():
-    with pytest.raises(ConfigError, match=r"^cost\.reference = 'fast': expected one of \['constant', 'speed'\]$"):
+    with pytest.raises(ConfigError,
+                       match=r"^cost\.reference = 'fast': expected one of \['constant', 'speed', 'achieved'\]$"):
         cost_mod.CostConfig(reference="fast")

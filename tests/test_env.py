@@ -345,3 +345,30 @@ def test_elliptic_cone_share_is_drawn_per_environment_and_only_when_asked():
     assert (env.engine.batch.expand("opt.iterations") >= go2.ELLIPTIC_SOLVER[0]).all()
     with pytest.raises(ConfigError, match="elliptic_cone_share.*1.5"):
         randomization.RandomizationConfig(elliptic_cone_share=1.5)
+
+
+def test_an_achieved_speed_reference_divides_by_the_reference_at_the_walked_speed():
+    """Commanded 1 m/s, stepping in place: reference "speed" divides E_t by E_ref(1 m/s) at every step,
+    "achieved" by E_ref at the trunk's speed, smoothed over 0.5 s from the command at the episode's start
+    and floored at ref_floor_mps. Same seed and actions, so the same physics and the same E_t."""
+    from quietpaw.robots.go2 import NUM_JOINTS
+
+    n, steps = 2, 100
+    actions = torch.from_numpy(np.random.default_rng(3).uniform(-0.3, 0.3, (steps, n, NUM_JOINTS)).astype(np.float32))
+    runs = {}
+    for reference in ("speed", "achieved"):
+        cfg = quiet_cfg()
+        cfg.cost = cost_mod.CostConfig(reference=reference, e_ref=0.44, ref_exponent=1.75, ref_floor_mps=0.3)
+        env = Go2Env(cfg, n, seed=0, num_threads=1)
+        env.fix_commands(1.0)
+        env.reset()
+        runs[reference] = np.array([env.step(a).cost.numpy().astype(np.float64) for a in actions]), env
+    c_speed, c_achieved = runs["speed"][0], runs["achieved"][0]
+    assert (c_speed > 0).mean() > 0.5  # stepping in place makes noise
+    walked = runs["achieved"][1].walked_speed
+    assert (walked < 0.3).all()  # it barely moves: by the end the reference reads the floor
+    ratio = (1.0 / 0.3) ** 1.75  # E_ref(1 m/s) / E_ref(floor)
+    live = c_speed[-10:] > 0
+    np.testing.assert_allclose(c_achieved[-10:][live] / c_speed[-10:][live], ratio, rtol=1e-5)
+    # on the first step the smoothed speed starts at the command: both read nearly the same reference
+    assert c_achieved[0] == pytest.approx(c_speed[0], rel=0.2, abs=1e-9)

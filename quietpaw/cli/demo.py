@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     prefer_headless()  # before mujoco is imported: MuJoCo reads MUJOCO_GL once
     import torch
 
-    from quietpaw.cli.eval import check_speeds
+    from quietpaw.task.commands import check_speeds
     from pathlib import Path
 
     from quietpaw.demo.clip import ClipConfig

@@ -35,22 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def check_speeds(option: str, speeds) -> None:
-    """Forward speeds within the training command range (`contract.COMMAND_LIMITS`); NaN is refused too."""
-    from quietpaw.deploy.contract import COMMAND_LIMITS
-
-    limit = COMMAND_LIMITS["vx"]
-    bad = [v for v in speeds if not abs(v) <= limit]
-    if bad:
-        raise ValueError(f"{option} {' '.join(map(str, bad))}: expected speeds within +-{limit:g} m/s (the training "
-                         f"command range)")
-
-
 def run(args: argparse.Namespace) -> int:
     from quietpaw.api import evaluate
     from quietpaw.evaluation.rollout_grid import DEFAULT_SPEEDS, GridConfig
 
-    check_speeds("--speeds", args.speeds or ())
     grid = GridConfig(
         epsilons=None if args.epsilons is None else tuple(args.epsilons),
         speeds=DEFAULT_SPEEDS if args.speeds is None else tuple(args.speeds),

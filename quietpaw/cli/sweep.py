@@ -72,7 +72,7 @@ def register(subparsers) -> None:
 
 def plan_from(args: argparse.Namespace):
     """The sweep's plan and every run's config (checked: a bad value is one ConfigError line)."""
-    from quietpaw.cli.eval import check_speeds
+    from quietpaw.task.commands import check_speeds
     from quietpaw.evaluation.rollout_grid import DEFAULT_EPSILONS, DEFAULT_SPEEDS
     from quietpaw.sweep.plan import EvalSettings, make_plan, train_configs
 

@@ -53,8 +53,6 @@ TORQUE_MIN_FRACTION = 0.25
 # a tick's inference and DDS round trip fit in 5 ms); below 20 Hz a 3 Hz trot gets fewer than four
 # decisions per stance.
 CONTROL_DT_RANGE = (0.005, 0.05)  # s
-# Velocity commands no policy was trained beyond: the training command ranges (CommandConfig defaults).
-COMMAND_LIMITS = {name: max(abs(v) for v in getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate")}
 # Command values no policy was trained beyond: every command default must lie in its training range
 # (CommandConfig defaults; the gait's phase, offset and bound are fractions of a cycle).
 COMMAND_RANGES = {**{name: tuple(getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate", "gait_frequency",

@@ -43,12 +43,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quietpaw.config import ConfigError, save_csv
-from quietpaw.deploy.contract import (COMMAND_LIMITS, ContractError, ExportedPolicy, Measured, PolicyOutputError,
+from quietpaw.deploy.contract import (ContractError, ExportedPolicy, Measured, PolicyOutputError,
                                      check_go2_bounds, load_exported, projected_gravity)
 from quietpaw.deploy.governor import GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.deploy.safety import JointCommand, RateLimit, SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 from quietpaw.robots.go2 import MOTOR_JOINTS
+from quietpaw.task.commands import COMMAND_LIMITS
 from quietpaw.validate import at_least, in_range, integer, positive
 
 if TYPE_CHECKING:

@@ -27,12 +27,13 @@ import numpy as np
 from quietpaw.audio import synth
 from quietpaw.audio.level_source import SimulatedMic, check_window
 from quietpaw.config import ConfigError, save_csv
-from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy, Measured, projected_gravity
+from quietpaw.deploy.contract import ExportedPolicy, Measured, projected_gravity
 from quietpaw.deploy.governor import Governor, GovernorConfig, governor_for
 from quietpaw.deploy.level_model import LevelModel
 from quietpaw.robots.go2 import FEET
 from quietpaw.sim import go2
 from quietpaw.task import cost as cost_mod
+from quietpaw.task.commands import COMMAND_LIMITS
 from quietpaw.validate import at_least, in_range
 
 CSV_COLUMNS = (("t", "epsilon", "vx_cmd", "vy_cmd", "yaw_rate_cmd", "vx", "vy", "yaw_rate", "base_height", "tilt")

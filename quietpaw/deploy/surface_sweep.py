@@ -15,9 +15,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from quietpaw.config import ConfigError
-from quietpaw.deploy.contract import COMMAND_LIMITS, ExportedPolicy
+from quietpaw.deploy.contract import ExportedPolicy
 from quietpaw.deploy.level_model import LevelModel, fit_level_model
 from quietpaw.deploy.sim2sim import CSV_COLUMNS, Sim2Sim, Sim2SimConfig
+from quietpaw.task.commands import COMMAND_LIMITS
 from quietpaw.validate import at_least, in_range
 
 

@@ -33,6 +33,7 @@ from quietpaw.sim.engine import State
 from quietpaw.sim.terrain import TerrainConfig, check_kind
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig, measured_with
+from quietpaw.task.commands import check_speeds
 from quietpaw.task.env import Go2Env
 from quietpaw.task.observations import layout_slices
 from quietpaw.validate import at_least, integer, one_of, positive, positive_int, require
@@ -91,6 +92,7 @@ class GridConfig:
             if bad:
                 raise ConfigError(f"epsilons: {bad} outside [0, 1]; epsilon is a normalized cost in [0, 1]")
         self.speeds = _levels("speeds", self.speeds, "target speed (m/s)")
+        check_speeds("speeds", self.speeds)
         if self.terrain is not None:
             check_kind(self.terrain)
         positive_int("episodes", self.episodes)

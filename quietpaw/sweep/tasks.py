@@ -4,7 +4,7 @@
 local instance on this machine's cores, or the instance this process has already started) and
 submits one `train_run` task per planned run, declaring the run's CPUs and GPU
 (`plan.resources`), at most `max_parallel` at a time. A task trains its run directory to the
-plan's iteration count with the `Runner.create` / `Runner.resume` + `learn` that `quietpaw train`
+plan's iteration count with the `open_run` + `learn` that `quietpaw train`
 calls: a done run is left as it is, one with run files is resumed from its last checkpoint, a new
 one is created. A task whose worker dies (killed, its node lost) is retried by Ray `max_retries`
 times, and resumes; one that fails for good gets its one-line reason in RUN/sweep-failure.json
@@ -22,7 +22,7 @@ from pathlib import Path
 
 from quietpaw.config import ConfigError, flatten, from_dict, load_json, to_dict
 from quietpaw.errors import one_line
-from quietpaw.learn.start import RESUMABLE
+from quietpaw.learn.start import RESUMABLE, open_run
 from quietpaw.policy.config import TrainConfig
 from quietpaw.sweep.plan import PlannedRun, SweepPlan, resources, save_plan
 from quietpaw.sweep.results import ReportOutcome, report_terrain
@@ -58,11 +58,8 @@ def import_ray():
 
 
 def train_run(cfg: TrainConfig, run_dir: str, logger: str) -> RunOutcome:
-    """Bring the run in `run_dir` to cfg.iterations (the task of one run, retried as it is)."""
-    from quietpaw.learn.runner import Runner
-    from quietpaw.learn.trainer import learner_device
-    from quietpaw.sim.mujoco_batch import check_memory
-
+    """Bring the run in `run_dir` to cfg.iterations (the task of one run, retried as it is): `open_run`
+    as `quietpaw train` calls it, resuming a started run with the plan's RESUMABLE values."""
     path = Path(run_dir)
     started = (path / "config.json").is_file()
     if started:
@@ -70,14 +67,9 @@ def train_run(cfg: TrainConfig, run_dir: str, logger: str) -> RunOutcome:
     checkpoint = checkpoint_iteration(path)
     if finished(checkpoint, cfg.iterations):
         return RunOutcome(path.name, "skipped", checkpoint, checkpoint)
-    learner_device(cfg.device)  # this node has the GPU asked for
-    check_memory(cfg.num_envs)
-    if started:
-        runner = Runner.resume(path, **{name: getattr(cfg, name) for name in RESUMABLE})
-        action = "restarted" if runner.restarted else "resumed"
-    else:
-        runner = Runner.create(cfg, path)
-        action = "created"
+    changes = {name: getattr(cfg, name) for name in RESUMABLE} if started else {}
+    runner = open_run(run_dir, cfg, resume=started, **changes)
+    action = ("restarted" if runner.restarted else "resumed") if started else "created"
     runner.learn(progress=False, logger=logger)
     return RunOutcome(path.name, action, runner.start_iteration, runner.cfg.iterations)
 

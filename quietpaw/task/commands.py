@@ -74,6 +74,18 @@ class CommandConfig:
                     f"a range within vx = {self.vx}")
 
 
+# Velocity commands no policy was trained beyond: the training command ranges (CommandConfig defaults).
+COMMAND_LIMITS = {name: max(abs(v) for v in getattr(CommandConfig, name)) for name in ("vx", "vy", "yaw_rate")}
+
+
+def check_speeds(name: str, speeds) -> None:
+    """ConfigError (one line naming `name`) unless every forward speed (m/s) lies within the training
+    command range, +-COMMAND_LIMITS["vx"]; NaN is refused too."""
+    limit = COMMAND_LIMITS["vx"]
+    bad = [v for v in speeds if not abs(v) <= limit]
+    require(not bad, name, bad, f"speeds within +-{limit:g} m/s (the training command range)")
+
+
 class CommandSampler:
     """Draws command vectors (k, len(COMMAND_NAMES)) for environments being (re)sampled."""
 

@@ -39,6 +39,11 @@ the commanded planar speed v_t (`reference = "speed"`, SPEC Sec. 2):
 so epsilon means the same at every speed: (1 - eps) dL decibels under E_ref at the commanded speed.
 `e_ref` is then the reference at 1 m/s, placed a few dB above the free gait there (headroom, so an
 untrained gait at epsilon 1 is not yet constrained), and p the free gait's energy-speed exponent.
+`reference = "achieved"` takes the same curve at the trunk's planar speed (smoothed over
+`REFERENCE_SMOOTHING_S`, starting each episode at the commanded speed) instead of the commanded one:
+under the commanded speed, walking slower than asked is the cheapest way to be quiet (E ~ v^p), so a
+constrained epsilon trades tracking for cost; under the achieved speed it asks for a quieter gait at
+whatever speed is walked, and tracking is left to the reward.
 
 `monotone` (the first implementation) and `literal` (Eq. (1) as printed, which falls as force
 and impact speed grow) stay selectable: c_t is the mean over substeps of
@@ -61,7 +66,8 @@ from quietpaw.config import ConfigError
 from quietpaw.validate import at_least, one_of, positive, require
 
 COST_FORMS = ("acoustic", "monotone", "literal")
-REFERENCES = ("constant", "speed")  # E_ref for every speed, or E_ref(v) of the commanded planar speed
+REFERENCES = ("constant", "speed", "achieved")  # E_ref for every speed, E_ref(v) of the commanded or the walked speed
+REFERENCE_SMOOTHING_S = 0.5  # time constant (s) of the trunk speed reference "achieved" reads
 GRAVITY = 9.81  # m/s^2, for the static stance share F_s = m g / 2
 LEVEL_FLOOR = -1.0  # lowest unclipped level the PID sees (a silent step would be -inf)
 
@@ -79,8 +85,9 @@ class CostConfig:
         policy at epsilon 1 and 2.25 m/s on scene_mjx; `quietpaw calibrate-cost`, docs/environment.md);
         with reference "speed", E_ref(1 m/s).
     delta_l_db: dL (dB), acoustic only: the knob's span; epsilon 0 asks for dL below E_ref.
-    reference: "constant" (E_ref at every speed) or "speed" (E_ref(v), see the module docstring).
-    ref_exponent: p of E_ref(v) (1), reference "speed" only.  ref_floor_mps: v_floor (m/s), the
+    reference: "constant" (E_ref at every speed), "speed" (E_ref(v) of the commanded planar speed) or
+        "achieved" (E_ref(v) of the trunk's smoothed planar speed); see the module docstring.
+    ref_exponent: p of E_ref(v) (1), references "speed" and "achieved" only.  ref_floor_mps: v_floor (m/s), the
         speed below which E_ref(v) stays at E_ref(v_floor) (standing and turning in place).
     f_max: Fmax (N), monotone and literal only: 150 N, twice a trotting stance foot's load.
     """
@@ -115,8 +122,8 @@ class CostConfig:
 
     # -- normalization (SPEC Sec. 2) ----------------------------------------------------
     def reference_energy(self, speed=None):
-        """E_ref at commanded planar speeds `speed` (m/s; float or array): e_ref for reference
-        "constant" (or `speed` None), e_ref (max(v, v_floor) / 1 m/s)^p for reference "speed"."""
+        """E_ref at planar speeds `speed` (m/s; float or array; commanded or achieved, as `reference` says):
+        e_ref for reference "constant" (or `speed` None), e_ref (max(v, v_floor) / 1 m/s)^p otherwise."""
         if self.reference == "constant" or speed is None:
             return np.full(np.shape(speed), self.e_ref)
         v = np.maximum(np.asarray(speed, dtype=np.float64), self.ref_floor_mps)
@@ -260,7 +267,7 @@ def step_cost(cfg: CostConfig, ev: FootEvents, contact: np.ndarray, force: np.nd
     """The learner's per-step cost c_t (N,) and its per-substep parts (N, S).
 
     acoustic: c_t = E_t / E_ref(v_t), the parts e_k / E_ref(v_t) (summed over feet), v_t the
-    commanded planar speed `speed` (N,) m/s (unused by reference "constant"); monotone and
+    planar speed `speed` (N,) m/s its reference reads (unused by reference "constant"); monotone and
     literal: c_t = mean over substeps of Eq. (1), the parts its per-substep values.
     force (N, S, 4) is the contact force magnitude (monotone, literal).
     """

@@ -91,6 +91,7 @@ class Go2Env:
         self.episode_steps = np.zeros(N, dtype=np.int64)
         self.stall_speed = np.zeros(N)  # smoothed trunk speed along the velocity command (m/s)
         self.stall_time = np.zeros(N)  # how long it has stayed below the stall threshold (s)
+        self.walked_speed = np.zeros(N)  # smoothed planar trunk speed (m/s), for cost reference "achieved"
         self.command_timer = np.zeros(N)
         self.push_timer = np.zeros(N)
         self.friction = np.full(N, engine.nominal_friction)
@@ -140,9 +141,9 @@ class Go2Env:
         targets = self.default_joint_pos + self.action_scale * a
         sub, st = self._simulate(targets)
         diverged = sub.diverged
-        cost = self._noise_cost(sub)
-        self.clock += self.dt * self.commands[:, C.FREQ]
         kin = Kinematics.of(st, self.engine.ground_height)
+        cost = self._noise_cost(sub, kin)
+        self.clock += self.dt * self.commands[:, C.FREQ]
         reward, scaled = self._rewards(sub, st, kin, targets)
         tracking = np.linalg.norm(self.commands[:, C.VX:C.VY + 1] - kin.lin_vel_b[:, :2], axis=1)
         reward[diverged] = 0.0
@@ -225,16 +226,27 @@ class Go2Env:
         self.last_substeps, self.last_state = sub, st
         return sub, st
 
-    def _noise_cost(self, sub: Substeps) -> np.ndarray:
+    def _noise_cost(self, sub: Substeps, kin: Kinematics) -> np.ndarray:
         """c_t (N,) of Eq. (1) (SPEC Sec. 2) from every substep's foot events."""
         events = cost_mod.foot_events(sub.contact, sub.foot_vel, sub.normal_force, self.prev_contact,
                                       self.prev_foot_vel, self.engine.mass + self.payload, sub.ground_normal)
-        speed = np.hypot(self.commands[:, C.VX], self.commands[:, C.VY])  # E_ref(v) of the commanded speed
         cost, substep_cost = cost_mod.step_cost(self.cfg.cost, events, sub.contact, sub.contact_force,
-                                                self.engine.physics_dt, speed)
+                                                self.engine.physics_dt, self._reference_speed(kin))
         self.prev_contact, self.prev_foot_vel = sub.contact[:, -1], sub.foot_vel[:, -1]
         self.last_events, self.last_substep_cost = events, substep_cost
         return cost
+
+    def _reference_speed(self, kin: Kinematics) -> np.ndarray:
+        """(N,) the planar speed (m/s) E_ref(v) reads: the commanded one, or for reference "achieved" the
+        trunk's, smoothed over `cost.REFERENCE_SMOOTHING_S` from the commanded speed at the episode's start."""
+        commanded = np.hypot(self.commands[:, C.VX], self.commands[:, C.VY])
+        if self.cfg.cost.reference != "achieved":
+            return commanded
+        walked = np.linalg.norm(kin.lin_vel_b[:, :2], axis=1)
+        start = self.episode_steps == 0
+        self.walked_speed[start] = commanded[start]
+        self.walked_speed += min(self.dt / cost_mod.REFERENCE_SMOOTHING_S, 1.0) * (walked - self.walked_speed)
+        return self.walked_speed
 
     def _rewards(self, sub: Substeps, st: State, kin: Kinematics, targets: np.ndarray):
         """r_t (N,) and the scaled terms (`rewards.combine`) of this step."""
