@@ -26,11 +26,15 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # Every test; test-fast leaves out the tier marked slow (training, long rollouts, a browser, DDS).
+# TEST_WORKERS pytest-xdist processes share the tests; those of one xdist_group run in one of them.
+TEST_WORKERS ?= 3
+TEST_OPTS := -q -n $(TEST_WORKERS) --dist loadgroup
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest $(TEST_OPTS)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest $(TEST_OPTS) -m "not slow"
 
 # Lint and type-check (settings in pyproject.toml).
 lint: $(STAMP)

@@ -2,7 +2,6 @@
 evaluated and exported from Python, and its bad input refused in one line before any file is written."""
 
 import csv
-import dataclasses
 import json
 import subprocess
 import sys
@@ -17,16 +16,12 @@ from quietpaw.evaluation.rollout_grid import GridConfig
 from quietpaw.policy.config import make_train_config
 from quietpaw.policy.load import load_policy
 
+from tiny import train_kwargs
+
 
 def tiny_config(**fields):
-    """8 environments, 2 iterations, small networks and a one-cell probe (the sizes of test_train_cli)."""
-    cfg = make_train_config("cncp", "flat", num_envs=8, iterations=2, torch_threads=1, physics_threads=1,
-                            checkpoint_interval=100, **fields)
-    return dataclasses.replace(
-        cfg, network=dataclasses.replace(cfg.network, actor_hidden=(32, 16), critic_hidden=(32, 16), sf_dim=8,
-                                         epsilon_hidden=(16,)),
-        probe=dataclasses.replace(cfg.probe, epsilons=(0.5,), speeds=(1.0,), knob_speed=1.0, duration_s=0.4,
-                                  settle_s=0.2))
+    """A 2-iteration run at the tests' small sizes, one checkpoint (at the end)."""
+    return make_train_config("cncp", "flat", iterations=2, **train_kwargs(checkpoint_interval=100, **fields))
 
 
 def iterations(run_dir) -> list[int]:

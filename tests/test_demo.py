@@ -25,19 +25,19 @@ from quietpaw.demo.results import TABLE_COLUMNS
 from quietpaw.demo.runner import DemoConfig, run_demo
 from quietpaw.demo.verify import verify_demo_output, video_frames
 from quietpaw.demo.video_file import video_format, write_video
-from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.config import make_train_config
 from quietpaw.learn.runner import Runner
 from quietpaw.task import commands as C
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+from tiny import train_kwargs
+
 SMALL_FRAMES = RenderConfig(width=160, height=96)
 GL_REASON = unavailable_reason()
 needs_gl = pytest.mark.skipif(GL_REASON is not None, reason=f"cannot render offscreen here: {GL_REASON}")
 
 
 def train(root, method, **kw):
-    cfg = make_train_config(method, "flat", iterations=1, num_envs=4, network=NET, torch_threads=1,
-                            physics_threads=1, **kw)
+    cfg = make_train_config(method, "flat", iterations=1, **train_kwargs(num_envs=4, **kw))
     run_dir = root / method
     Runner.create(cfg, run_dir).learn(progress=False)
     return run_dir

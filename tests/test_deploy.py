@@ -21,6 +21,7 @@ from quietpaw.deploy.contract import ContractError, PolicyOutputError, load_expo
 from quietpaw.deploy.safety import SafetyConfig, StandRamp, Watchdog, clamp_targets, tilt
 from quietpaw.robots import go2
 
+from dds_domains import worker_domains
 
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 from quietpaw.deploy.go2_bridge import BridgeConfig, Go2Controller, Mode, RobotState, run_deploy  # noqa: E402
@@ -29,7 +30,7 @@ from quietpaw.deploy.sim_robot import LYING_POSE  # noqa: E402
 from quietpaw.config import ConfigError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-DOMAIN = 10 + (os.getpid() % 44) * 5  # this test run's DDS domains: DOMAIN .. DOMAIN + 4 (of 0..232)
+DOMAIN = worker_domains()[0]  # this process's DDS domains: DOMAIN .. DOMAIN + 4
 # The Go2's motor slot of each joint in action order (FL, FR, RL, RR): the robot numbers its motors
 # FR 0-2, FL 3-5, RR 6-8, RL 9-11 (SPEC Sec. 3). Written out here, not derived from go2_msgs.
 SLOT_OF_ACTION = [3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8]
@@ -532,7 +533,7 @@ def test_dds_ctrl_c_leaves_the_robot_in_damping(standing_policy, tmp_path):
     domain, dp = msgs.open_participant(DOMAIN + 1, "lo")
     commands = DataReader(dp, Topic(dp, msgs.LOWCMD_TOPIC, msgs.LowCmd_))
     bridge = _deploy(standing_policy, DOMAIN + 1)
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 90  # the pre-flight alone takes 30 s on a loaded machine
     while not commands.take(N=1) and time.monotonic() < deadline:  # the control loop has started
         time.sleep(0.05)
     time.sleep(1.0)

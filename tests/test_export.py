@@ -15,13 +15,13 @@ from quietpaw.deploy import export as export_mod
 from quietpaw.deploy.contract import (SCHEMA_PATH, ContractError, ExportedPolicy, Measured,
                                      load_exported, projected_gravity)
 from quietpaw.deploy.export import export_policy, export_run, random_observations
-from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.config import make_train_config
 from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import Runner
 from quietpaw.robots import go2
 from quietpaw.task.env import Go2Env
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+from tiny import train_kwargs
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def runs(tmp_path_factory):
     out = {}
     for method in ("cncp", "rc", "ppo"):
         run_dir = tmp_path_factory.mktemp("runs") / method
-        cfg = make_train_config(method, iterations=1, num_envs=8, network=NET, torch_threads=1, physics_threads=1)
+        cfg = make_train_config(method, iterations=1, **train_kwargs())
         Runner.create(cfg, run_dir).learn(progress=False)
         out[method] = run_dir
     return out

@@ -5,10 +5,9 @@ import torch
 
 from quietpaw.policy.actor_critic import ActorCritic
 from quietpaw.policy.conditioning import CONDITIONINGS
-from quietpaw.policy.config import NetworkConfig
 from quietpaw.policy.networks import Actor, ObservationNormalizer, SuccessorFeatureCritic
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+from tiny import NET
 
 
 def model(conditioning: str, num_obs: int = 6, num_critic_obs: int = 9) -> ActorCritic:

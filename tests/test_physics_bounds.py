@@ -11,10 +11,10 @@ from quietpaw.robots import go2
 from quietpaw.task.config import EnvConfig
 
 from cli_errors import one_line_error as refused
+from tiny import TRAIN_FLAGS
 
 
-TRAIN = ["train", "--method", "cncp", "--iterations", "1", "--num-envs", "8", "--torch-threads", "1",
-         "--physics-threads", "1", "--no-progress"]
+TRAIN = ["train", "--method", "cncp", "--iterations", "1", *TRAIN_FLAGS]
 
 
 @pytest.mark.parametrize("override, named", [

@@ -7,14 +7,14 @@ import torch
 
 from quietpaw.policy.actor_critic import ActorCritic
 from quietpaw.policy.conditioning import CONDITIONINGS
-from quietpaw.policy.config import LagrangeConfig, NetworkConfig, PPOConfig, make_train_config
+from quietpaw.policy.config import LagrangeConfig, PPOConfig, make_train_config
 from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
 from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_variance
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+from tiny import NET
 
 
 def test_lagrangian_advantage_uses_each_environments_own_multiplier():

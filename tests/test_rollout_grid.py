@@ -23,7 +23,7 @@ from quietpaw.evaluation.rollout_grid import (
     plan_runs,
 )
 from quietpaw.policy.checkpoint import load_checkpoint, save_checkpoint
-from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.config import make_train_config
 from quietpaw.policy.methods import METHODS
 from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import Runner
@@ -31,7 +31,8 @@ from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 from quietpaw.task.kinematics import quat_rotate_inverse
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
+from tiny import train_kwargs
+
 SPEEDS = (0.5, 1.5)
 DURATION, SETTLE = 1.0, 0.4  # s: 50 policy steps, tracking averaged over the last 30
 GRID = GridConfig(speeds=SPEEDS, episodes=2, duration_s=DURATION, settle_s=SETTLE, physics_threads=1)
@@ -40,8 +41,7 @@ FAST = ["--speeds", "1.0", "--episodes", "1", "--duration", "0.3", "--settle", "
 
 
 def train(root, method, terrain="flat", **kw):
-    cfg = make_train_config(method, terrain, iterations=1, num_envs=4, network=NET, torch_threads=1,
-                            physics_threads=1, **kw)
+    cfg = make_train_config(method, terrain, iterations=1, **train_kwargs(num_envs=4, **kw))
     run_dir = root / f"{method}-{terrain}"
     Runner.create(cfg, run_dir).learn(progress=False)
     return run_dir

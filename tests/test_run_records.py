@@ -12,11 +12,11 @@ import pytest
 
 from quietpaw.cli import main
 from quietpaw.policy.checkpoint import load_checkpoint
-from quietpaw.policy.config import NetworkConfig, make_train_config
+from quietpaw.policy.config import make_train_config
 from quietpaw.learn.runner import COLUMNS, Runner
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
-SMALL = ["--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
+from tiny import ONE_THREAD as SMALL, train_kwargs
+
 SHIPPED = Path(__file__).resolve().parent.parent / "policies" / "conc-flat"
 
 
@@ -24,8 +24,7 @@ SHIPPED = Path(__file__).resolve().parent.parent / "policies" / "conc-flat"
 def run2(tmp_path_factory):
     """A 2-iteration PPO run, checkpoint every iteration."""
     run_dir = tmp_path_factory.mktemp("runs") / "ppo"
-    cfg = make_train_config("ppo", iterations=2, num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1,
-                            physics_threads=1)
+    cfg = make_train_config("ppo", iterations=2, **train_kwargs(checkpoint_interval=1))
     Runner.create(cfg, run_dir).learn(progress=False)
     return run_dir
 

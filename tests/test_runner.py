@@ -16,16 +16,16 @@ import torch
 from quietpaw.cli import main
 from quietpaw.config import ConfigError, from_dict, load_json, to_dict
 from quietpaw.policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from quietpaw.policy.config import NetworkConfig, TrainConfig, make_train_config
+from quietpaw.policy.config import TrainConfig, make_train_config
 from quietpaw.policy.load import load_policy
 from quietpaw.learn.runner import COLUMNS, MetricsLog, Runner, RunDirectoryBusy, RunLock, read_metrics
 from quietpaw.learn.trainer import METRICS, learner_device
 from quietpaw.task.curriculum import CurriculumConfig, gait_reward_scale, gait_term_scales
 
-NET = NetworkConfig(actor_hidden=(32, 16), critic_hidden=(32, 16), epsilon_hidden=(16,), sf_dim=8)
-SMALL = dict(num_envs=8, network=NET, checkpoint_interval=1, torch_threads=1, physics_threads=1)
+from tiny import ONE_THREAD, PROBE, TRAIN_FLAGS, train_kwargs
+
+SMALL = train_kwargs(checkpoint_interval=1)
 SHIPPED_CONFIG = os.path.join(os.path.dirname(__file__), "..", "policies", "cncp-flat", "config.json")
-CLI_SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress"]
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +106,7 @@ def test_corrupted_checkpoint_gives_a_clear_error_naming_the_file(trained, tmp_p
         Runner.resume(run_dir)
     with pytest.raises(CheckpointError, match=str(run_dir / "last.pt")):
         load_policy(run_dir)
-    code = main(["train", "--method", "cncp", "--run-dir", str(run_dir), "--resume", *CLI_SMALL])
+    code = main(["train", "--method", "cncp", "--run-dir", str(run_dir), "--resume", *ONE_THREAD])
     assert code == 2
     assert str(run_dir / "last.pt") in capsys.readouterr().err
 
@@ -133,16 +133,16 @@ def test_loaded_policy_acts_like_the_trained_actor(trained):
 @pytest.mark.slow
 def test_existing_run_dir_is_refused_without_force(tmp_path, capsys):
     run_dir = tmp_path / "ppo"
-    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1", *CLI_SMALL]
-    assert main(args) == 0
-    assert main(args) == 2
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1"]
+    assert main([*args, *TRAIN_FLAGS]) == 0
+    assert main([*args, *TRAIN_FLAGS]) == 2
     err = capsys.readouterr().err
     assert "quietpaw train: error:" in err and "already holds a run" in err and "--force" in err
-    assert main([*args, "--force"]) == 0
+    assert main([*args, *TRAIN_FLAGS, "--force"]) == 0
     assert iterations_in_csv(run_dir) == [1]
-    assert main([*args, "--resume", "--seed", "3"]) == 2  # resume with other options is refused
+    assert main([*args, *ONE_THREAD, "--resume", "--seed", "3"]) == 2  # resume with other options is refused
     assert "seed 3 (saved 0)" in capsys.readouterr().err
-    assert main([*args, "--iterations", "2", "--resume"]) == 0  # extend the run by one iteration
+    assert main([*args, *ONE_THREAD, "--iterations", "2", "--resume"]) == 0  # extend the run by one iteration
     assert iterations_in_csv(run_dir) == [1, 2]
 
 
@@ -241,7 +241,7 @@ def test_cuda_asked_for_without_one_is_a_one_line_error(tmp_path, capsys):
     with pytest.raises(ConfigError, match=r"^device = 'cuda': CUDA is not available \(.*\); train with --device cpu$"):
         learner_device("cuda")
     run_dir = tmp_path / "run"
-    assert main(["train", "--method", "cncp", "--iterations", "1", *CLI_SMALL, "--run-dir", str(run_dir),
+    assert main(["train", "--method", "cncp", "--iterations", "1", *TRAIN_FLAGS, "--run-dir", str(run_dir),
                  "--device", "cuda"]) == 2
     err = capsys.readouterr().err.strip()
     assert "CUDA is not available" in err and "\n" not in err and not run_dir.exists()
@@ -284,8 +284,8 @@ def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_pat
     one metrics.csv. The holder here is a Runner of this process; the lock is released with it."""
     run_dir = tmp_path / "run"
     holder = Runner.create(make_train_config("ppo", iterations=1, **SMALL), run_dir)
-    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1", *CLI_SMALL]
-    for extra in ([], ["--force"], ["--resume"]):
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--iterations", "1"]
+    for extra in (TRAIN_FLAGS, [*TRAIN_FLAGS, "--force"], [*ONE_THREAD, "--resume"]):
         assert main([*args, *extra]) == 2
         err = capsys.readouterr().err
         assert f"run directory {run_dir} is in use by quietpaw train (pid {os.getpid()} on" in err, err
@@ -293,7 +293,7 @@ def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_pat
     with pytest.raises(RunDirectoryBusy):
         Runner.resume(run_dir)
     holder.close()
-    assert main([*args, "--force"]) == 0 and iterations_in_csv(run_dir) == [1]
+    assert main([*args, *TRAIN_FLAGS, "--force"]) == 0 and iterations_in_csv(run_dir) == [1]
 
 
 @pytest.mark.slow
@@ -320,7 +320,7 @@ def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_over(tmp_
     orphan = run_dir / ".last.pt.0123abcd.tmp"
     orphan.write_bytes(b"half a checkpoint")
     assert not (run_dir / "last.pt").exists()
-    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--resume", *CLI_SMALL]
+    args = ["train", "--method", "ppo", "--run-dir", str(run_dir), "--resume", *ONE_THREAD]
     assert main([*args, "--checkpoint-every", "1"]) == 0
     assert "no checkpoint yet" in capsys.readouterr().err
     assert not orphan.exists() and not list(run_dir.glob(".*.tmp"))
@@ -329,7 +329,7 @@ def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_over(tmp_
     assert main([*args, "--iterations", "3", "--checkpoint-every", "7"]) == 0  # a real resume, interval changed
     assert iterations_in_csv(run_dir) == [1, 2, 3]
     assert json.loads((run_dir / "config.json").read_text())["checkpoint_interval"] == 7
-    assert main(["train", "--method", "ppo", "--run-dir", str(tmp_path / "none"), "--resume", *CLI_SMALL]) == 2
+    assert main(["train", "--method", "ppo", "--run-dir", str(tmp_path / "none"), "--resume", *ONE_THREAD]) == 2
     assert "no run to resume in" in capsys.readouterr().err
 
 
@@ -349,11 +349,8 @@ def test_run_files_get_the_users_umask(tmp_path, umask):
 
 @pytest.mark.slow
 def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts(tmp_path):
-    from quietpaw.policy.config import ProbeConfig
-
-    probe = ProbeConfig(epsilons=(0.0, 1.0), speeds=(1.0,), duration_s=1.0, settle_s=0.4)
-    run_dir = tmp_path / "run"
-    Runner.create(make_train_config("cncp", iterations=3, probe=probe, **SMALL), run_dir).learn(progress=False)
+    run_dir = tmp_path / "run"  # the probe of two epsilons: a knob of their distance in dB(A)
+    Runner.create(make_train_config("cncp", iterations=3, **SMALL), run_dir).learn(progress=False)
     last, best = load_checkpoint(run_dir / "last.pt"), load_checkpoint(run_dir / "best.pt")
     p = last["probe"]
     # a conditioned method is scored on its knob: failed gates first, then the knob's width in dB(A)
@@ -376,7 +373,7 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
     assert lines["run elliptic cone"] == pytest.approx([float(r["probe_knob_cone_db"]) for r in rows], rel=1e-5)
     from quietpaw.evaluation.probe import probe as run_probe
 
-    assert run_probe(load_policy(run_dir / "best.pt"), probe, physics_threads=1)["probe_score"] == pytest.approx(
+    assert run_probe(load_policy(run_dir / "best.pt"), PROBE, physics_threads=1)["probe_score"] == pytest.approx(
         best["score"], abs=1e-6)
 
 

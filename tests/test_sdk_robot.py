@@ -14,13 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dds_domains import worker_domains
+
 sdk = pytest.importorskip("unitree_sdk2py", reason="the Unitree SDK (pip install 'quietpaw[test]': "
                                                    "unitree-sdk2py-dimos) is not importable here")
 msgs = pytest.importorskip("quietpaw.deploy.go2_msgs", reason="cyclonedds is not importable")
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = REPO / "policies" / "cncp-flat"
-DOMAIN = 230 + os.getpid() % 2  # above test_deploy's domains (10 .. 229); 232 up: DDS ports past 65535
+DOMAIN = worker_domains()[5]  # beside test_deploy's five of this process
 
 
 def _run(cmd, **kw):

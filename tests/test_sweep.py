@@ -21,13 +21,10 @@ from quietpaw.policy.methods import MORL_COST_WEIGHTS
 from quietpaw.learn.runner import RunLock
 from quietpaw.sweep.plan import make_plan, save_plan
 
+from tiny import NUM_ENVS, OVERRIDES as TINY, THREADS
+
 ITERATIONS = 6
-SIZES = ["--num-envs", "8", "--checkpoint-every", "1", "--torch-threads", "1", "--physics-threads", "1",
-         "--logger", "none"]
-# small networks and a one-cell probe, as dotted overrides (as in test_train_cli)
-TINY = ["--network.actor-hidden", "32", "16", "--network.critic-hidden", "32", "16", "--network.sf-dim", "8",
-        "--network.epsilon-hidden", "16", "--probe.epsilons", "0.5", "--probe.speeds", "1.0", "--probe.duration-s",
-        "0.4", "--probe.settle-s", "0.2"]
+SIZES = ["--num-envs", str(NUM_ENVS), "--checkpoint-every", "1", *THREADS, "--logger", "none"]
 EVAL = ["--epsilons", "0", "1", "--speeds", "1.0", "--eval-episodes", "1", "--eval-duration", "1.0",
         "--eval-settle", "0.5"]
 METHODS = ("cncp", "conc", "rc")  # rc's run directory is given a corrupt config.json: it fails

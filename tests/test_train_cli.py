@@ -18,13 +18,10 @@ from quietpaw.policy.checkpoint import load_checkpoint
 from quietpaw.policy.config import make_train_config
 from quietpaw.learn.loggers import check_logger, wandb_mode
 
+from tiny import TRAIN_FLAGS
+
 GL_REASON = unavailable_reason()
-SMALL = ["--num-envs", "8", "--torch-threads", "1", "--physics-threads", "1", "--no-progress", "--iterations", "2",
-         "--checkpoint-every", "100"]
-# small networks and a one-cell probe (the checkpoint at the end), as overrides
-TINY = ["--network.actor-hidden", "32", "16", "--network.critic-hidden", "32", "16", "--network.sf-dim", "8",
-        "--network.epsilon-hidden", "16", "--probe.epsilons", "0.5", "--probe.speeds", "1.0", "--probe.duration-s",
-        "0.4", "--probe.settle-s", "0.2"]
+SMALL = [*TRAIN_FLAGS, "--iterations", "2", "--checkpoint-every", "100"]  # one checkpoint, at the end
 CHANGED = ["--ppo.learning-rate", "5e-4", "--lagrange.kp", "0.5", "--env.cost.delta-l-db", "12",
            "--env.randomization.no-enabled"]
 TIMING = ("wall_s", "collect_fps", "update_fps", "fps")  # metrics.csv columns that measure the machine
@@ -40,7 +37,7 @@ def first(tmp_path_factory):
     """A 2-iteration CNCP run with overrides, logged to TensorBoard, with a clip at iteration 2 where OpenGL is."""
     run_dir = tmp_path_factory.mktemp("runs") / "first"
     video = ["--video-every", "2"] if GL_REASON is None else []
-    assert main(["train", "--method", "cncp", "--run-dir", str(run_dir), *SMALL, *TINY, *CHANGED, *video]) == 0
+    assert main(["train", "--method", "cncp", "--run-dir", str(run_dir), *SMALL, *CHANGED, *video]) == 0
     return run_dir
 
 
@@ -100,7 +97,7 @@ def test_the_resolved_config_is_printed_and_no_opengl_means_no_clips_said_once(t
 
     monkeypatch.setattr(quietpaw.demo.gl, "unavailable_reason", lambda: "no OpenGL backend: (as if)")
     run_dir = tmp_path / "printed"
-    argv = ["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, *TINY, "--iterations", "1",
+    argv = ["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, "--iterations", "1",
             "--lagrange.kp", "0.25", "--logger", "none", "--video-every", "1"]
     assert main(argv) == 0
     out, err = capsys.readouterr()
@@ -115,7 +112,7 @@ def test_the_resolved_config_is_printed_and_no_opengl_means_no_clips_said_once(t
 @pytest.mark.parametrize("signum, ignored_at_start", [(signal.SIGTERM, False), (signal.SIGINT, True)])
 def test_a_signal_stops_the_run_after_checkpointing_the_iteration_in_progress(signum, ignored_at_start, tmp_path):
     run_dir = tmp_path / "stopped"
-    argv = ["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, *TINY, "--iterations", "1000",
+    argv = ["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, "--iterations", "1000",
             "--checkpoint-every", "1000", "--logger", "none"]
     # a shell's background job starts with SIGINT ignored; training listens to it all the same
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from quietpaw.cli import main; sys.exit(main())",
@@ -249,6 +246,6 @@ def test_wandb_logs_offline_into_the_run_directory(tmp_path, monkeypatch):
     monkeypatch.delenv("WANDB_MODE", raising=False)
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     run_dir = tmp_path / "wb"
-    assert main(["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, *TINY, "--iterations", "1",
+    assert main(["train", "--method", "ppo", "--run-dir", str(run_dir), *SMALL, "--iterations", "1",
                  "--logger", "wandb"]) == 0
     assert list((run_dir / "wandb").glob("offline-run-*")) and not (run_dir / "tensorboard").exists()
