@@ -26,15 +26,16 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # Every test; test-fast leaves out the tier marked slow (training, long rollouts, a browser, DDS).
-# TEST_WORKERS pytest-xdist processes share the tests; those of one xdist_group run in one of them.
+# make test shares the tests out to TEST_WORKERS pytest-xdist processes (tests/conftest.py says which stay
+# together); test-fast runs in one: each worker first spends ~9 s of a core collecting, more than its ~20 s
+# of tests would gain on 2 cores.
 TEST_WORKERS ?= 3
-TEST_OPTS := -q -n $(TEST_WORKERS) --dist loadgroup
 
 test: $(STAMP)
-	$(PY) -m pytest $(TEST_OPTS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 test-fast: $(STAMP)
-	$(PY) -m pytest $(TEST_OPTS) -m "not slow"
+	$(PY) -m pytest -q -m "not slow"
 
 # Lint and type-check (settings in pyproject.toml).
 lint: $(STAMP)
