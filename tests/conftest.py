@@ -37,9 +37,10 @@ def standing_policy(tmp_path_factory):
 
 # `make test` spreads the tests over pytest-xdist workers (--dist loadgroup). The tests of a module that share
 # its trained runs (module-scoped fixtures) stay on one worker, which trains them once. The real-time tests (the
-# DDS bridge beside a simulated robot, the browser viewer) run one at a time, first on their worker (the largest
-# group is handed out first): every other test lowers its worker's priority for good (YIELD nice steps), so the
-# robot, bridge and viewer processes get the cores they need on a 2-core machine however busy the others are.
+# DDS bridge beside a simulated robot, the browser viewer) run one at a time, first on their worker (the group of
+# the most tests is handed out first): every other test lowers its worker's priority for good (YIELD nice steps),
+# so on a 2-core machine the robot, bridge and viewer processes get the cores first (nothing changes where the
+# suite already runs at nice 19, the lowest priority).
 SHARED_RUNS = {"test_demo", "test_export", "test_rollout_grid", "test_run_records", "test_runner", "test_sweep",
                "test_train_cli"}
 REAL_TIME = {"test_deploy", "test_sdk_robot", "test_web"}
