@@ -239,6 +239,7 @@ def test_unknown_method_and_missing_checkpoint_name_the_run(runs, tmp_path):
                             "epsilon 0.2 only"),
     (["--epsilons", "1.5"], "epsilons: [1.5] outside [0, 1]"),
     (["--speeds"], "speeds: empty list"),
+    (["--speeds", "1", "3"], "speeds = [3.0]: expected speeds within +-2.25 m/s (the training command range)"),
     (["--duration", "0.1"], "settle_s = 0.1 s: expected less than the episode length 0.1 s"),
     (["--episodes", "0"], "episodes = 0: expected a positive integer"),
 ])
