@@ -92,6 +92,10 @@ def swept(tmp_path_factory):
     save_plan(root, make_plan("flat", 1, METHODS, iterations=ITERATIONS))  # what the sweep saves first
     status_before = status_of(root)
 
+    # Ray starts its workers 15 nice steps below this process; in a parallel suite that starves them behind the
+    # other test workers, so here they run at this process's priority (the sweep itself keeps Ray's default)
+    niceness = os.environ.get("RAY_worker_niceness")
+    os.environ["RAY_worker_niceness"] = "0"
     ray.init(num_cpus=2, include_dashboard=False)
     try:
         worker: dict = {}
@@ -106,6 +110,10 @@ def swept(tmp_path_factory):
         yield {"root": root, "code": code, "out": out.getvalue(), "killed": killed, "status_before": status_before}
     finally:
         ray.shutdown()
+        if niceness is None:
+            del os.environ["RAY_worker_niceness"]
+        else:
+            os.environ["RAY_worker_niceness"] = niceness
 
 
 @pytest.mark.slow
