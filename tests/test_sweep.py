@@ -94,9 +94,9 @@ def swept(tmp_path_factory):
 
     # Ray starts its workers 15 nice steps below this process; in a parallel suite that starves them behind the
     # other test workers, so here they run at this process's priority (the sweep itself keeps Ray's default)
-    niceness = os.environ.get("RAY_worker_niceness")
-    os.environ["RAY_worker_niceness"] = "0"
-    ray.init(num_cpus=2, include_dashboard=False)
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("RAY_worker_niceness", "0")
+        ray.init(num_cpus=2, include_dashboard=False)
     try:
         worker: dict = {}
         killer = threading.Thread(target=kill_the_worker_once_it_has_trained, args=(root / "cncp-flat-s0", worker))
@@ -110,10 +110,6 @@ def swept(tmp_path_factory):
         yield {"root": root, "code": code, "out": out.getvalue(), "killed": killed, "status_before": status_before}
     finally:
         ray.shutdown()
-        if niceness is None:
-            del os.environ["RAY_worker_niceness"]
-        else:
-            os.environ["RAY_worker_niceness"] = niceness
 
 
 @pytest.mark.slow
