@@ -83,7 +83,7 @@ class CostConfig:
         touchdown at u^2 = sv.  slide_time_s: T_S (s), acoustic only, the same for sliding.
     e_ref: E_ref, acoustic only: mean step energy E_t of the loud reference (the first CNCP
         policy at epsilon 1 and 2.25 m/s on scene_mjx; `quietpaw calibrate-cost`, docs/environment.md);
-        with reference "speed", E_ref(1 m/s).
+        with reference "speed" or "achieved", E_ref(1 m/s).
     delta_l_db: dL (dB), acoustic only: the knob's span; epsilon 0 asks for dL below E_ref.
     reference: "constant" (E_ref at every speed), "speed" (E_ref(v) of the commanded planar speed) or
         "achieved" (E_ref(v) of the trunk's smoothed planar speed); see the module docstring.
