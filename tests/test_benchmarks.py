@@ -87,3 +87,34 @@ def test_model_gap_evaluates_both_ends_of_the_knob_on_the_training_model(tmp_pat
     assert all(math.isfinite(r["db_a"]) for r in rows)
     knob = rows[1]["db_a"] - rows[0]["db_a"]
     assert f"base {knob:.1f}" in out
+
+
+def _seed_run(root: Path, name: str, knobs: list[float], scores: list[float]) -> Path:
+    """A run directory's probe.csv (written by the runner's own writer) and metrics.csv, one probe per 50."""
+    from quietpaw.learn.runner import write_probe_csv
+
+    run = root / name
+    run.mkdir()
+    history = [{"iteration": 50 * (k + 1), "env_steps": 50 * (k + 1) * 24576, "probe_knob_mjx_db": knob,
+                "probe_knob_cone_db": knob - 2, "probe_quiet_db_a": 75.0, "probe_quiet_tracking_error": 0.2,
+                "probe_worst_tracking_error": 0.3, "probe_gate_falls": 1.0, "probe_gate_tracking": float(score < 0),
+                "probe_gate_monotone": 1.0, "probe_score": score} for k, (knob, score) in enumerate(zip(knobs, scores))]
+    write_probe_csv(run / "probe.csv", history)
+    rows = "".join(f"{it},{it * 6.0}\n" for it in range(1, 50 * len(knobs) + 1))
+    (run / "metrics.csv").write_text("iteration,wall_s\n" + rows)
+    return run
+
+
+def test_seeds_selects_best_pt_s_checkpoint_settling_and_the_median_run(tmp_path):
+    seeds = runpy.run_path(str(BENCH / "seeds.py"))
+    knobs = [2.0, 9.0, 8.0, 7.0, 9.0, 10.0, 8.0, 9.0]
+    scores = [90.0, -9.0, -8.0, -7.0, -9.0, 95.0, -8.0, -9.0]  # two equal bests: the first is kept
+    a = seeds["seed_summary"](_seed_run(tmp_path, "a", knobs, scores), 6)
+    assert (a["iteration"], a["knob_mjx"], a["knob_cone"]) == (100, 9.0, 7.0)
+    assert a["wall_min"] == pytest.approx(100 * 6.0 / 60) and a["failed"] == []
+    tail = knobs[-6:]  # the last six probes, not the whole run
+    assert a["settle_std"] == pytest.approx(math.sqrt(sum((k - sum(tail) / 6) ** 2 for k in tail) / 6))
+    b = seeds["seed_summary"](_seed_run(tmp_path, "b", [5.0, 6.0], [-5.0, -6.0]), 6)
+    c = seeds["seed_summary"](_seed_run(tmp_path, "c", [7.5], [50.0]), 6)
+    assert c["failed"] == ["tracking"] and math.isnan(c["settle_std"])
+    assert seeds["median_run"]([a, b, c])["run"] == "c"  # knobs 9, 6, 7.5

@@ -6,6 +6,9 @@ code before the refactor. Timing columns are left out; columns added since are n
 The same code on another CPU (AVX2 against AVX-512 kernels) drifts by up to 4e-5 relative over
 the 20 iterations, so values are compared to 2e-4; a change of results moves them by far more
 (the sliding weight 0.5 -> 0.1 moved the first iteration's cost by 12 %).
+The config is pinned here, not taken from the cpu preset: the reference was recorded under the
+preset of the time (one E_ref for all speeds, dL 20 dB, cap 3, one friction cone), which the
+recipe (issue 31) has since replaced, and a change of defaults is not a change of results.
 Regenerate (only for an intended change of results): python tests/test_equivalence.py
 """
 
@@ -16,7 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from quietpaw.policy.config import make_train_config
+from quietpaw.policy.config import LagrangeConfig, make_train_config
+from quietpaw.task.config import EnvConfig
+from quietpaw.task.rewards import RewardConfig
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.env import Go2Env
 
@@ -27,7 +32,8 @@ TIMING = ("collect_s", "update_s", "collect_fps", "update_fps", "fps")
 
 def training_metrics(iterations: int = 20) -> list[dict[str, float]]:
     """The metrics of each iteration of a small CNCP run (no files written)."""
-    cfg = make_train_config("cncp", num_envs=16, iterations=iterations, torch_threads=1, physics_threads=1)
+    cfg = make_train_config("cncp", num_envs=16, iterations=iterations, torch_threads=1, physics_threads=1,
+                            env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05)), lagrange=LagrangeConfig())
     env = Go2Env(cfg.env, cfg.num_envs, seed=cfg.seed, num_threads=cfg.physics_threads)
     try:
         trainer = Trainer(cfg, env)

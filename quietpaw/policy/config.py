@@ -15,7 +15,9 @@ from typing import Literal
 
 from quietpaw.policy.methods import METHODS, get_method
 from quietpaw.task.config import EnvConfig
+from quietpaw.task.cost import CostConfig
 from quietpaw.task.curriculum import CurriculumConfig
+from quietpaw.task.randomization import RandomizationConfig
 from quietpaw.task.rewards import RewardConfig
 from quietpaw.validate import at_least, in_range, integer, is_number, one_of, positive, positive_int, require
 
@@ -265,7 +267,11 @@ class TrainConfig:
 # adaptive learning rate fell to 2e-5). std 0.5 and sigma_neg 0.05 keep the same terms
 # and scales (docs/training.md).
 _PRESETS: dict[str, dict] = {
-    "cpu": dict(env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05)), ppo=PPOConfig(init_action_std=0.5)),
+    "cpu": dict(iterations=1000,
+                env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05),
+                              cost=CostConfig(reference="achieved", e_ref=0.44, delta_l_db=10.0),
+                              randomization=RandomizationConfig(elliptic_cone_share=0.5)),
+                ppo=PPOConfig(init_action_std=0.5), lagrange=LagrangeConfig(lambda_max=6.0)),
     "paper": dict(num_envs=4000, iterations=10000, checkpoint_interval=500, network=NetworkConfig()),
 }
 
