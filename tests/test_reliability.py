@@ -3,6 +3,7 @@ gets one clear line, checked before any work. (The run directory's lock, restart
 test_runner.py, the deploy checks in test_deploy.py, the kept export in test_export.py.)"""
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,6 +109,15 @@ def test_deploy_options_name_themselves_before_anything_is_loaded(capsys):
     one_line_error(capsys, ["deploy", "nowhere", "--vx", "50", "--max-vx", "100"], "max_vx = 100.0")
     one_line_error(capsys, ["deploy", "nowhere", "--stand-down", "-5"], "stand_down_s = -5.0")
     one_line_error(capsys, ["deploy", "nowhere", "--ramp", "nan"], "safety.ramp_s = nan")
+
+
+def test_play_without_a_display_is_one_line_pointing_to_the_browser(capsys, monkeypatch):
+    """Printed GLFW's warning and "ERROR: could not initialize GLFW", then exited 0 as if it had played."""
+    monkeypatch.setenv("DISPLAY", ":97531")  # no such X display, on a machine with a screen or without
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    shipped = Path(__file__).parents[1] / "policies" / "cncp-flat"
+    one_line_error(capsys, ["play", str(shipped)], "no display for the MuJoCo viewer", "Failed to open display :97531",
+                   "add --web")
 
 
 def test_the_robot_model_unavailable_offline_names_menagerie_root(capsys, tmp_path, monkeypatch):

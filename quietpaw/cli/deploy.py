@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from quietpaw.deploy.contract import policy_reads
     from quietpaw.deploy.go2_bridge import BridgeConfig, BridgeError, run_deploy
     from quietpaw.outputs import Output, check_outputs
+    from quietpaw.errors import one_line
     from quietpaw.deploy.safety import SafetyConfig
 
     governor, floor = governor_options(args)
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = run_deploy(args.dir, cfg, keyboard=not args.no_keyboard, mic=mic)
     except BridgeError as exc:
-        print(f"quietpaw deploy: {exc}", file=sys.stderr)
+        print(f"quietpaw deploy: error: {one_line(exc)}", file=sys.stderr)
         return 1
     if args.log:
         result.write_log(args.log)

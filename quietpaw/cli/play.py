@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from quietpaw.audio.synth import get_surface
-    from quietpaw.demo.play import PlaySession, run_viewer
+    from quietpaw.demo.play import PlaySession, require_display, run_viewer
     from quietpaw.demo.policies import load_play_policy
     from quietpaw.demo.web import WebConfig, check_address, require_viser, serve
 
@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         check_address(args.host, args.port)
         web = WebConfig(host=args.host, port=args.port, frame_hz=args.fps)
         require_viser()
+    else:
+        require_display()
     torch.set_num_threads(args.torch_threads)
     policy = load_play_policy(args.policy)
     print(f"playing {policy.description}", flush=True)

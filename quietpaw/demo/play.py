@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import queue
+import re
 import time
 from collections import deque
 
@@ -234,6 +235,24 @@ def format_level(level_db: float | None) -> str:
     if level_db is None:
         return "—"
     return f"{level_db:.1f} dB(A)" if math.isfinite(level_db) else "silent"
+
+
+def require_display() -> None:
+    """Refuse, in one line, a machine where MuJoCo's viewer cannot open a window (GLFW finds no display),
+    before anything loads; without it the viewer prints GLFW's error and returns at once."""
+    import warnings
+
+    import glfw
+
+    with warnings.catch_warnings(record=True) as caught:  # GLFW reports why as a Python warning
+        warnings.simplefilter("always")
+        opened = glfw.init()
+    if not opened:
+        # GLFW's text stands quoted as bytes in the warning: "(65550) b'X11: The DISPLAY ... missing'"
+        why = "; ".join(re.sub(r"^\(\d+\) b'(.*)'$", r"\1", str(w.message)) for w in caught)
+        why = why or "GLFW could not initialise"
+        raise OSError(f"no display for the MuJoCo viewer ({why}); watch in a browser instead: add --web")
+    glfw.terminate()
 
 
 def run_viewer(session: PlaySession) -> None:
