@@ -19,7 +19,9 @@ from quietpaw.cli import main
 from quietpaw.policy.checkpoint import load_checkpoint
 from quietpaw.policy.methods import MORL_COST_WEIGHTS
 from quietpaw.learn.runner import RunLock
+from quietpaw.evaluation.rollout_grid import DEFAULT_EPSILONS
 from quietpaw.sweep.plan import make_plan, save_plan
+from quietpaw.sweep.tasks import RunOutcome
 
 from tiny import NUM_ENVS, OVERRIDES as TINY, THREADS
 
@@ -189,7 +191,7 @@ def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_pa
                  "--morl-weights", *weights, "--iterations", "10", "--num-envs", "100", "--samples-per-s", "1000",
                  "--max-parallel", "4"]) == 0
     out = capsys.readouterr().out
-    runs = re.findall(r"^\| (\S+-s\d\S*) \| pending \| 2 \| 0 \| 24,000 \|$", out, re.M)
+    runs = re.findall(r"^\| (\S+-s\d\S*) \| pending \| 10 \| 2 \| 0 \| 24,000 \|$", out, re.M)
     assert len(runs) == 2 * 2 * 16 and "saferl-rough-s1-e0.6" in runs and "morl-flat-s0-w0.03" in runs
     # 64 runs of 24,000 samples at 1,000 samples/s, 4 at once: 16 rounds of 24 s
     assert "1,536,000 samples" in out and "about 0:06:24" in out
@@ -201,6 +203,72 @@ def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_pa
         r"^\| (morl-flat-s\d-w\S+) \|", out, re.M)
 
 
+def test_oracles_train_their_own_seeds_and_iterations(tmp_path, capsys):
+    root = tmp_path / "runs"
+    assert main(["sweep", "paper", "--root", str(root), "--dry-run", "--terrain", "flat", "--oracle-seeds", "1",
+                 "--iterations", "10", "--oracle-iterations", "4", "--num-envs", "100", "--samples-per-s", "1000",
+                 "--max-parallel", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = {m[0]: m[1:] for m in re.findall(r"^\| (\S+-s\d\S*) \| pending \| (\d+) \| 2 \| 0 \| ([\d,]+) \|$",
+                                            out, re.M)}
+    conditioned = {f"{m}-flat-s{s}" for m in ("cncp", "conc", "rc") for s in range(3)}
+    oracles = {*(f"saferl-flat-s0-e{e:g}" for e in DEFAULT_EPSILONS),
+               *(f"morl-flat-s0-w{w:g}" for w in MORL_COST_WEIGHTS), "ppo-flat-s0"}
+    assert set(rows) == conditioned | oracles  # one oracle seed: no saferl-flat-s1-..., no ppo-flat-s2
+    assert all(rows[n] == ("10", "24,000") for n in conditioned)  # 10 iterations x 100 envs x 24 steps
+    assert all(rows[n] == ("4", "9,600") for n in oracles)
+    # 9 x 24,000 + 17 x 9,600 samples, one run at a time at 1,000 samples/s
+    assert "26 planned runs (9 at 10 iterations, 17 at 4 iterations), 26 to train: 379,200 samples" in out
+    assert "about 0:06:19" in out
+
+
+@pytest.mark.slow
+def test_a_changed_oracle_iteration_count_follows_the_resume_rules(tmp_path, capsys):
+    """An oracle trained to its count is done; a larger --oracle-iterations resumes it (each iteration once); a
+    smaller one leaves it as it is (a run is never cut back), in the task, `sweep status`, the dry run and the
+    terrain's report, while the unfinished conditioned run is missing from the report."""
+    from quietpaw.sweep.plan import EvalSettings, train_configs
+    from quietpaw.sweep.results import report_terrain
+    from quietpaw.sweep.tasks import train_run
+
+    root = tmp_path / "runs"
+    ppo = root / "ppo-flat-s0"
+    evaluation = EvalSettings(epsilons=(0.0, 1.0), speeds=(1.0,), episodes=1, duration_s=1.0, settle_s=0.5)
+
+    def plan(oracle_iterations):
+        p = make_plan("flat", 1, ["cncp", "ppo"], iterations=ITERATIONS, oracle_iterations=oracle_iterations,
+                      evaluation=evaluation, num_envs=NUM_ENVS, checkpoint_interval=1, torch_threads=1,
+                      physics_threads=1, overrides=tuple(TINY), logger="none")
+        save_plan(root, p)
+        return p, train_configs(p)["ppo-flat-s0"]
+
+    p, cfg = plan(2)
+    assert (cfg.iterations, train_configs(p)["cncp-flat-s0"].iterations) == (2, ITERATIONS)
+    assert train_run(cfg, str(ppo), "none") == RunOutcome("ppo-flat-s0", "created", 0, 2)
+    status = status_of(root)
+    assert status["ppo-flat-s0"][:3] == ["done", "2/2", "2"] and status["cncp-flat-s0"][0] == "pending"
+
+    p, cfg = plan(3)
+    assert status_of(root)["ppo-flat-s0"][:2] == ["interrupted", "2/3"]
+    assert train_run(cfg, str(ppo), "none") == RunOutcome("ppo-flat-s0", "resumed", 2, 3)
+    assert [int(r[0]) for r in metrics_rows(ppo)] == [1, 2, 3]
+
+    p, cfg = plan(2)
+    stamps = [(ppo / f).stat().st_mtime_ns for f in ("metrics.csv", "last.pt")]
+    assert train_run(cfg, str(ppo), "none") == RunOutcome("ppo-flat-s0", "skipped", 3, 3)
+    assert [(ppo / f).stat().st_mtime_ns for f in ("metrics.csv", "last.pt")] == stamps
+    assert status_of(root)["ppo-flat-s0"][:3] == ["done", "3/2", "3"]
+    capsys.readouterr()
+    assert main(["sweep", "paper", "--root", str(root), "--dry-run", "--terrain", "flat", "--seeds", "1",
+                 "--methods", "cncp", "ppo", "--iterations", str(ITERATIONS), "--oracle-iterations", "2", *SIZES,
+                 "--samples-per-s", "1000", *TINY]) == 0
+    assert re.search(r"^\| ppo-flat-s0 \| done \| 2 \| 1 \| 0 \| 0 \|$", capsys.readouterr().out, re.M)
+
+    outcome = report_terrain(str(root), p, "flat", 1)
+    assert (outcome.runs, outcome.missing) == (1, {"cncp-flat-s0": "not finished"})
+    assert (root / "report" / "flat" / "eval" / "unconditioned" / "eval.csv").is_file()
+
+
 @pytest.mark.parametrize("argv, expected", [
     (["--methods", "morl", "--morl-weights", "0.1", "0.2"], "morl needs --morl-weights: 8 distinct cost weights"),
     (["--methods", "cncp", "--ppo.learning-rat", "3e-4"], "did you mean --ppo.learning-rate?"),
@@ -208,6 +276,10 @@ def test_the_dry_run_prints_every_run_with_its_samples_and_starts_nothing(tmp_pa
     (["--methods", "saferl", "--epsilons", "0", "1.5"], "epsilons: [1.5] outside [0, 1]"),
     (["--methods", "cncp", "--dry-run", "--samples-per-s", "100", "--max-parallel", "0"],
      "--max-parallel 0: expected a positive number of runs"),
+    (["--oracle-seeds", "0"], "--oracle-seeds 0: expected a positive number of seeds"),
+    (["--oracle-iterations", "-3", "--dry-run", "--samples-per-s", "100"],
+     "--oracle-iterations -3: expected a positive number of iterations"),
+    (["--iterations", "0"], "--iterations 0: expected a positive number of iterations"),
 ])
 def test_bad_input_is_one_line_and_touches_nothing(argv, expected, tmp_path, capsys):
     assert main(["sweep", "paper", "--root", str(tmp_path / "runs"), *argv]) == 2

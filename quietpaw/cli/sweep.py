@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections import Counter
 from pathlib import Path
 
 from quietpaw.cli.grid_args import add_grid_arguments
@@ -28,6 +29,8 @@ def register(subparsers) -> None:
                     "overrides (quietpaw train --help) apply to every run.")
     paper.add_argument("--terrain", choices=("flat", "rough", "both"), default="both", help="(default: both)")
     paper.add_argument("--seeds", type=int, default=3, metavar="N", help="seeds 0 .. N-1 (default: 3)")
+    paper.add_argument("--oracle-seeds", type=int, metavar="N",
+                       help="seeds 0 .. N-1 of Oracle SafeRL, Oracle MORL and PPO (default: --seeds)")
     paper.add_argument("--methods", nargs="+", choices=tuple(METHODS), default=tuple(METHODS), metavar="METHOD",
                        help=f"a subset of {', '.join(METHODS)} (default: all)")
     paper.add_argument("--morl-weights", type=float, nargs="+", default=(), metavar="W",
@@ -48,6 +51,9 @@ def register(subparsers) -> None:
                        help="with --dry-run: one run's throughput (default: measured here, as quietpaw bench train)")
     train = paper.add_argument_group("every run's config (default: the preset's)")
     train.add_argument("--iterations", type=int, metavar="N", help="PPO iterations of each run")
+    train.add_argument("--oracle-iterations", type=int, metavar="N",
+                       help="PPO iterations of each saferl, morl and ppo run (default: --iterations); each learns "
+                            "one level only")
     train.add_argument("--num-envs", type=int, metavar="N", help="parallel environments of each run")
     train.add_argument("--checkpoint-every", type=int, metavar="N",
                        help="write last.pt (and best.pt) every N iterations")
@@ -81,7 +87,8 @@ def plan_from(args: argparse.Namespace):
                               speeds=tuple(args.speeds or DEFAULT_SPEEDS), episodes=args.eval_episodes,
                               duration_s=args.eval_duration, settle_s=args.eval_settle)
     plan = make_plan(args.terrain, args.seeds, args.methods, tuple(args.morl_weights), args.preset, args.iterations,
-                     evaluation, num_envs=args.num_envs, checkpoint_interval=args.checkpoint_every,
+                     evaluation, oracle_seeds=args.oracle_seeds, oracle_iterations=args.oracle_iterations,
+                     num_envs=args.num_envs, checkpoint_interval=args.checkpoint_every,
                      torch_threads=args.torch_threads, physics_threads=args.physics_threads, device=args.device,
                      overrides=tuple(args.overrides), logger=args.logger)
     return plan, train_configs(plan, args.own_flags)
@@ -114,7 +121,7 @@ def _dry_run(args: argparse.Namespace, plan, configs) -> int:
     from quietpaw.sweep.status import duration_text, run_status
 
     root = Path(args.root)
-    states = {run.name: run_status(root / run.name, plan.iterations) for run in plan.runs}
+    states = {run.name: run_status(root / run.name, plan.iterations_of(run)) for run in plan.runs}
     samples = {name: 0 if states[name].state == "done" else remaining_samples(cfg, states[name].checkpoint)
                for name, cfg in configs.items()}
     first = next(iter(configs.values()))
@@ -131,13 +138,16 @@ def _dry_run(args: argparse.Namespace, plan, configs) -> int:
               file=sys.stderr, flush=True)
         samples_per_s, source = measure_samples_per_s(first), "measured here, quietpaw bench train"
     est = estimate(list(samples.values()), samples_per_s, slots)  # a bad value is one line, before the table
-    print("| run | state | CPUs | GPUs | samples to train |\n|---|---|---|---|---|")
+    print("| run | state | iterations | CPUs | GPUs | samples to train |\n|---|---|---|---|---|---|")
     for name, cfg in configs.items():
         need = resources(cfg)
-        print(f"| {name} | {states[name].state} | {need['num_cpus']} | {need['num_gpus']} | {samples[name]:,} |")
-    print(f"\n{len(plan.runs)} planned runs, {est.runs} to train: {est.samples:,} samples at {est.samples_per_s:,.0f} "
-          f"samples/s per run ({source}), {est.slots} at once ({why}): about {duration_text(est.wall_s)} (h:mm:ss) of "
-          f"wall time, then the evaluation. Nothing was started (--dry-run).")
+        print(f"| {name} | {states[name].state} | {cfg.iterations} | {need['num_cpus']} | {need['num_gpus']} | "
+              f"{samples[name]:,} |")
+    counts = Counter(cfg.iterations for cfg in configs.values())
+    per_count = ", ".join(f"{n} at {iterations} iterations" for iterations, n in sorted(counts.items(), reverse=True))
+    print(f"\n{len(plan.runs)} planned runs ({per_count}), {est.runs} to train: {est.samples:,} samples at "
+          f"{est.samples_per_s:,.0f} samples/s per run ({source}), {est.slots} at once ({why}): about "
+          f"{duration_text(est.wall_s)} (h:mm:ss) of wall time, then the evaluation. Nothing was started (--dry-run).")
     return 0
 
 
@@ -146,5 +156,5 @@ def run_status(args: argparse.Namespace) -> int:
     from quietpaw.sweep.status import status_table, sweep_status
 
     plan = load_plan(args.root)
-    print(status_table(sweep_status(Path(args.root), plan), plan.iterations))
+    print(status_table(sweep_status(Path(args.root), plan)))
     return 0

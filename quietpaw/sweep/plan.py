@@ -2,7 +2,9 @@
 
 Per terrain and seed the grid holds CNCP, CONC and R&C, one Oracle SafeRL run at each epsilon of
 the evaluation grid (SPEC §4), one Oracle MORL run per cost weight (as many as there are
-epsilons: the report matches them one to one) and the unconstrained PPO reference. `make_plan`
+epsilons: the report matches them one to one) and the unconstrained PPO reference. The oracles
+and PPO (the methods that are not conditioned on epsilon) may train fewer seeds and another
+number of iterations than the conditioned methods: each of them learns one level only. `make_plan`
 builds it from `quietpaw sweep paper`'s options, `train_configs` checks it by building every run's
 `TrainConfig` as `quietpaw train` does (the preset, the sizes given, then the dotted overrides),
 and the sweep saves it as ROOT/sweep.json when it starts, where `quietpaw sweep status` reads it.
@@ -73,7 +75,8 @@ class SweepPlan:
     and the dotted `overrides` apply to every run's config."""
 
     preset: str = "cpu"
-    iterations: int = 1500  # per run (the preset's unless given)
+    iterations: int = 1500  # per conditioned run (the preset's unless given)
+    oracle_iterations: int | None = None  # per oracle or PPO run (None: `iterations`)
     num_envs: int | None = None
     checkpoint_interval: int | None = None
     torch_threads: int | None = None
@@ -84,18 +87,32 @@ class SweepPlan:
     evaluation: EvalSettings = field(default_factory=EvalSettings)
     runs: tuple[PlannedRun, ...] = ()
 
+    def iterations_of(self, run: PlannedRun) -> int:
+        """The iteration count `run` trains to: `iterations` for a conditioned method, else `oracle_iterations`."""
+        if METHODS[run.method].conditioned or self.oracle_iterations is None:
+            return self.iterations
+        return self.oracle_iterations
+
 
 def make_plan(terrain: str = "both", seeds: int = 3, methods: Sequence[str] = tuple(METHODS),
               morl_weights: Sequence[float] = (), preset: str = "cpu", iterations: int | None = None,
-              evaluation: EvalSettings | None = None, **shared) -> SweepPlan:
+              evaluation: EvalSettings | None = None, oracle_seeds: int | None = None,
+              oracle_iterations: int | None = None, **shared) -> SweepPlan:
     """The grid for `terrain` ("flat", "rough" or "both"), seeds 0..seeds-1 and `methods` (in METHODS order).
+    The methods not conditioned on epsilon (the oracles and PPO) train seeds 0..oracle_seeds-1 (None: `seeds`)
+    to `oracle_iterations` (None: `iterations`, itself the preset's when None).
     `morl_weights`: the Oracle MORL cost weights, one per epsilon of `evaluation` (default, for the
     8 epsilons of SPEC Sec. 4: `policy.methods.MORL_COST_WEIGHTS`).
     `shared`: the other `SweepPlan` fields (num_envs, checkpoint_interval, ..., overrides, logger)."""
     if terrain not in TERRAINS:
         raise ConfigError(f"terrain {terrain!r}: expected one of {list(TERRAINS)}")
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-        raise ConfigError(f"--seeds {seeds}: expected a positive number of seeds (seeds 0 .. N-1 are trained)")
+    oracle_seeds = seeds if oracle_seeds is None else oracle_seeds
+    for flag, count, what in (("--seeds", seeds, "seeds (seeds 0 .. N-1 are trained)"),
+                              ("--oracle-seeds", oracle_seeds, "seeds (seeds 0 .. N-1 of each oracle are trained)"),
+                              ("--iterations", iterations, "iterations"),
+                              ("--oracle-iterations", oracle_iterations, "iterations")):
+        if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+            raise ConfigError(f"{flag} {count}: expected a positive number of {what}")
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
         raise ConfigError(f"--methods {' '.join(unknown)}: expected some of {list(METHODS)}")
@@ -110,22 +127,26 @@ def make_plan(terrain: str = "both", seeds: int = 3, methods: Sequence[str] = tu
                               f"{' '.join(f'{w:g}' for w in morl_weights) or 'none'}), or leave morl out of --methods "
                               f"(docs/sweep.md)")
     chosen = [m for m in METHODS if m in methods]
-    runs = tuple(_grid(chosen, TERRAINS[terrain], seeds, tuple(evaluation.epsilons), tuple(morl_weights)))
+    runs = tuple(_grid(chosen, TERRAINS[terrain], seeds, oracle_seeds, tuple(evaluation.epsilons),
+                       tuple(morl_weights)))
     names = [run.name for run in runs]
     if len(set(names)) != len(names):  # levels that differ beyond the names' 6 digits
         raise ConfigError(f"run names {sorted({n for n in names if names.count(n) > 1})} repeat; expected epsilons and "
                           f"cost weights that differ in their first 6 significant digits")
     if iterations is None:
         iterations = make_train_config("ppo", preset=preset).iterations
-    return SweepPlan(preset=preset, iterations=iterations, evaluation=evaluation, runs=runs, **shared)
+    return SweepPlan(preset=preset, iterations=iterations, oracle_iterations=oracle_iterations,
+                     evaluation=evaluation, runs=runs, **shared)
 
 
-def _grid(methods: Iterable[str], terrains: Iterable[str], seeds: int, epsilons: tuple[float, ...],
-          weights: tuple[float, ...]) -> Iterable[PlannedRun]:
+def _grid(methods: Iterable[str], terrains: Iterable[str], seeds: int, oracle_seeds: int,
+          epsilons: tuple[float, ...], weights: tuple[float, ...]) -> Iterable[PlannedRun]:
     for terrain in terrains:
-        for seed in range(seeds):
+        for seed in range(max(seeds, oracle_seeds)):
             for name in methods:
                 method = METHODS[name]
+                if seed >= (seeds if method.conditioned else oracle_seeds):
+                    continue
                 members = ([(e, None) for e in epsilons] if method.takes_epsilon else
                            [(None, w) for w in weights] if method.takes_cost_weight else [(None, None)])
                 for epsilon, weight in members:
@@ -136,7 +157,8 @@ def _grid(methods: Iterable[str], terrains: Iterable[str], seeds: int, epsilons:
 def train_configs(plan: SweepPlan, own_flags: Iterable[str] = ()) -> dict[str, TrainConfig]:
     """Every run's TrainConfig by run name, built as `quietpaw train` builds one: the preset with the plan's
     sizes, then the overrides (a bad one is a ConfigError naming it; `own_flags` are the command's own
-    flags, for the closest-name hint), then the run's method, seed and epsilon or cost weight."""
+    flags, for the closest-name hint), then the run's method, seed, epsilon or cost weight, and iteration
+    count (`SweepPlan.iterations_of`)."""
     sizes = {f: getattr(plan, f) for f in ("iterations", "num_envs", "checkpoint_interval", "torch_threads",
                                            "physics_threads", "device")}
     bases: dict[str, TrainConfig] = {}
@@ -149,7 +171,8 @@ def train_configs(plan: SweepPlan, own_flags: Iterable[str] = ()) -> dict[str, T
                 raise ConfigError(f"--env.terrain {base.terrain}: the sweep sets each run's terrain (--terrain)")
             bases[run.terrain] = base
         configs[run.name] = dataclasses.replace(bases[run.terrain], method=run.method, seed=run.seed,
-                                                epsilon=run.epsilon, cost_weight=run.cost_weight)
+                                                epsilon=run.epsilon, cost_weight=run.cost_weight,
+                                                iterations=plan.iterations_of(run))
     return configs
 
 

@@ -48,7 +48,8 @@ def report_terrain(root: str, plan: SweepPlan, terrain: str, threads: int) -> Re
     planned = [run for run in plan.runs if run.terrain == terrain]
     failed = {run.name: reason for run in planned if (reason := failure_reason(base / run.name)) is not None}
     checkpoints = {run.name: checkpoint_iteration(base / run.name) for run in planned if run.name not in failed}
-    runs = [run for run in planned if run.name in checkpoints and finished(checkpoints[run.name], plan.iterations)]
+    runs = [run for run in planned
+            if run.name in checkpoints and finished(checkpoints[run.name], plan.iterations_of(run))]
     missing = {run.name: f"failed: {failed[run.name]}" if run.name in failed else "not finished"
                for run in planned if run not in runs}
     if not runs:

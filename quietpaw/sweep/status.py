@@ -32,6 +32,7 @@ class RunStatus:
 
     name: str
     state: str  # pending, running, done, failed or interrupted
+    planned: int  # the iteration count the plan trains it to
     iteration: int | None  # the last row of metrics.csv
     checkpoint: int | None  # the iteration of last.pt
     wall_s: float | None  # training time so far (metrics.csv, over all its resumes)
@@ -117,18 +118,18 @@ def run_status(run_dir: Path, iterations: int) -> RunStatus:
         state = "interrupted"
     else:
         state = "pending"
-    return RunStatus(run_dir.name, state, iteration, checkpoint, wall_s, note)
+    return RunStatus(run_dir.name, state, iterations, iteration, checkpoint, wall_s, note)
 
 
 def sweep_status(root: Path, plan: SweepPlan) -> list[RunStatus]:
-    return [run_status(root / run.name, plan.iterations) for run in plan.runs]
+    return [run_status(root / run.name, plan.iterations_of(run)) for run in plan.runs]
 
 
-def status_table(rows: list[RunStatus], iterations: int) -> str:
+def status_table(rows: list[RunStatus]) -> str:
     """The rows as a markdown table, then the count per state."""
     lines = ["| run | state | iteration | last checkpoint | wall time | note |", "|---|---|---|---|---|---|"]
     for r in rows:
-        iteration = "—" if r.iteration is None else f"{r.iteration}/{iterations}"
+        iteration = "—" if r.iteration is None else f"{r.iteration}/{r.planned}"
         checkpoint = "—" if r.checkpoint is None else r.checkpoint
         lines.append(f"| {r.name} | {r.state} | {iteration} | {checkpoint} | {duration_text(r.wall_s)} | "
                      f"{r.note.replace('|', '/')} |")
