@@ -25,7 +25,7 @@ from quietpaw.sweep.tasks import RunOutcome
 
 from tiny import NUM_ENVS, OVERRIDES as TINY, THREADS
 
-ITERATIONS = 6
+ITERATIONS = 4  # a kill after the second iteration still lands mid-way
 SIZES = ["--num-envs", str(NUM_ENVS), "--checkpoint-every", "1", *THREADS, "--logger", "none"]
 EVAL = ["--epsilons", "0", "1", "--speeds", "1.0", "--eval-episodes", "1", "--eval-duration", "1.0",
         "--eval-settle", "0.5"]
@@ -158,8 +158,8 @@ def test_a_second_sweep_trains_nothing(swept, capsys):
     assert sweep(root) == 1  # rc fails again
     out = capsys.readouterr().out
     assert [f.stat().st_mtime_ns for f in files] == stamps
-    assert "cncp-flat-s0: done already (iteration 6); skipped" in out
-    assert "conc-flat-s0: done already (iteration 6); skipped" in out
+    assert f"cncp-flat-s0: done already (iteration {ITERATIONS}); skipped" in out
+    assert f"conc-flat-s0: done already (iteration {ITERATIONS}); skipped" in out
     assert "report flat: up to date" in out and "0 trained now" in out
 
 
