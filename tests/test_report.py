@@ -245,3 +245,185 @@ def test_noise_knob_table_reads_the_optional_noise_columns(tmp_path):
     assert all((float(c[3]), float(c[4]), float(c[5])) == (1.0, -19.0, -19.0) for c in per_speed)
     without = knob_table(load_eval([write_csv(tmp_path / "without", rows)]))
     assert "| CNCP | Even | 0 | 0.050 | — | — | — | — |" in without  # older eval.csv: not measured
+
+
+# ---------------------------------------------------------------- the claims' verdicts
+
+CLAIM_EPSILONS = (0.0, 0.2, 0.4)  # small enough that cost = eps + offset never clips: violation = offset
+CLAIM_SPEEDS = (0.5, 1.0)
+SPREAD = (-1.0, 0.0, 1.0)  # per-seed deviations, in units of a method's own scale
+
+
+def claim_rows(offsets, tracking, scales=None, oracle_seeds=1, rise=None):
+    """eval.csv rows of the conditioned methods (3 seeds) and any oracles in `offsets` (`oracle_seeds` seeds):
+    method m's seed s has cost eps + offsets[m] + scales[m] * SPREAD[s] (so that average violation) and
+    tracking error tracking[m] + scales[m] * SPREAD[s] at every eps (so its front is its eps-0 point).
+    rise = (seed, vx, amount): CNCP's cost at eps 0 of that cell is raised to amount above its eps 0.2 cost."""
+    scales = scales or {}
+    rows = []
+    for method, offset in offsets.items():
+        seeds = range(3) if method in CONDITIONED else range(oracle_seeds)
+        for seed in seeds:
+            jitter = scales.get(method, 0.01) * SPREAD[seed]
+            for vx in CLAIM_SPEEDS:
+                for k, eps in enumerate(CLAIM_EPSILONS):
+                    cost = eps + offset + jitter
+                    if rise is not None and method == "cncp" and (seed, vx) == rise[:2] and eps == 0.0:
+                        cost = CLAIM_EPSILONS[1] + offset + jitter + rise[2]
+                    run = {"saferl": f"saferl_e{eps}_s{seed}", "morl": f"morl_w{k}_s{seed}"}.get(method,
+                                                                                             f"{method}_s{seed}")
+                    rows.append(row(run, method, seed, "flat", NAN if method == "morl" else eps,
+                                    0.1 * (k + 1) if method == "morl" else NAN, vx, cost,
+                                    tracking[method] + scales.get(method, 0.01) * SPREAD[seed]))
+    return rows
+
+
+def claims_of(tmp_path, rows):
+    from quietpaw.evaluation.claims import evaluate_claims
+    from quietpaw.evaluation.report import load_eval
+
+    return {(c.label, c.claim): c for c in evaluate_claims(load_eval([write_csv(tmp_path / "eval", rows)]),
+                                                           ref=(1.0, 1.5))}
+
+
+def welch_p(a, b):
+    """Welch's two-sided p-value from its formula (unequal variances, Welch-Satterthwaite df)."""
+    from scipy.stats import t
+
+    va, vb = np.var(a, ddof=1) / len(a), np.var(b, ddof=1) / len(b)
+    df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+    return 2 * t.sf(abs(np.mean(a) - np.mean(b)) / math.sqrt(va + vb), df)
+
+
+def seed_values(offset, scale):
+    return [offset + scale * d for d in SPREAD]
+
+
+BASE_TRACKING = {"cncp": 0.3, "conc": 0.4, "rc": 0.4}
+
+
+@pytest.mark.parametrize("rc_offset, expected", [(0.10, "holds"), (0.02, "fails"), (0.053, "undecided at n = 3")])
+def test_violation_claim_comes_out_each_way_by_welchs_test(tmp_path, rc_offset, expected):
+    scales = {"cncp": 0.005, "rc": 0.01}  # unequal spreads: Welch's df (so its p) differs from Student's
+    claims = claims_of(tmp_path, claim_rows({"cncp": 0.05, "conc": 0.10, "rc": rc_offset}, BASE_TRACKING, scales))
+    claim = claims[("(a)", "CNCP average violation < R&C's")]
+    assert claim.verdict == expected and claim.n == "3 vs 3" and claim.test == "Welch t"
+    cncp, rc = seed_values(0.05, 0.005), seed_values(rc_offset, 0.01)
+    assert claim.p_value == pytest.approx(welch_p(cncp, rc), rel=1e-9)
+    from scipy.stats import ttest_ind
+    assert claim.p_value != pytest.approx(ttest_ind(cncp, rc).pvalue, rel=1e-3)  # not Student's pooled test
+    assert claim.difference == pytest.approx(0.05 - rc_offset)
+    assert f"means 0.050 vs {rc_offset:.3f}" in claim.evidence and f"p = {claim.p_value:.3g}" in claim.evidence
+    assert claims[("(a)", "CNCP average violation < CONC's")].verdict == "holds"
+
+
+def front_hypervolume(cost, tracking):
+    """Hypervolume of the one-point front (cost, tracking) in the (1, 1.5 m/s) box."""
+    return (1 - cost) * (1 - tracking / 1.5)
+
+
+@pytest.mark.parametrize("rc_tracking, expected", [(0.6, "holds"), (0.1, "fails"), (0.302, "undecided at n = 3")])
+def test_hypervolume_claim_comes_out_each_way(tmp_path, rc_tracking, expected):
+    offsets = {"cncp": 0.05, "conc": 0.05, "rc": 0.05}
+    claims = claims_of(tmp_path, claim_rows(offsets, {**BASE_TRACKING, "rc": rc_tracking}))
+    claim = claims[("(b)", "CNCP hypervolume (mean over vx) > R&C's")]
+    assert claim.verdict == expected
+    # each seed's front is its eps-0 point (cost 0.05 + j, tracking + j), the same at both speeds
+    cncp = [front_hypervolume(0.05 + 0.01 * d, 0.3 + 0.01 * d) for d in SPREAD]
+    rc = [front_hypervolume(0.05 + 0.01 * d, rc_tracking + 0.01 * d) for d in SPREAD]
+    assert claim.difference == pytest.approx(np.mean(cncp) - np.mean(rc))
+    assert claim.p_value == pytest.approx(welch_p(cncp, rc), rel=1e-9)
+
+
+@pytest.mark.parametrize("saferl, expected", [
+    ((0.01, 0.1), ("holds", "holds")),  # less violation and a better front than CNCP's every seed
+    ((0.20, 0.9), ("fails", "fails")),
+    ((0.052, 0.302), ("undecided at n = 3", "undecided at n = 3")),  # inside CNCP's seeds' spread
+])
+def test_an_oracle_of_one_seed_is_tested_against_the_conditioned_seeds(tmp_path, saferl, expected):
+    from scipy.stats import ttest_1samp
+
+    offset, tracking = saferl
+    claims = claims_of(tmp_path, claim_rows({"cncp": 0.05, "saferl": offset}, {"cncp": 0.3, "saferl": tracking},
+                                            {"saferl": 0.0}))
+    violation = claims[("(c)", "Oracle SafeRL average violation < CNCP's")]
+    volume = claims[("(c)", "Oracle SafeRL hypervolume (mean over vx) > CNCP's")]
+    assert (violation.verdict, volume.verdict) == expected
+    assert violation.n == "1 vs 3" and violation.test == "one-sample t against Oracle SafeRL's value"
+    cncp = seed_values(0.05, 0.01)
+    assert violation.p_value == pytest.approx(ttest_1samp(cncp, offset).pvalue, rel=1e-9)
+    assert violation.difference == pytest.approx(offset - 0.05)
+    low, high = (float(v) for v in violation.evidence.split("95 % CI [")[1].split("]")[0].split(", "))
+    half = 4.302653 * np.std(cncp, ddof=1) / math.sqrt(3)  # t(0.975, df 2): the CI of CNCP's mean, moved
+    assert (low, high) == pytest.approx((offset - 0.05 - half, offset - 0.05 + half), abs=1e-3)
+    saferl_front = front_hypervolume(offset, tracking)  # the lowest-cost run's point is its front
+    cncp_fronts = [front_hypervolume(0.05 + 0.01 * d, 0.3 + 0.01 * d) for d in SPREAD]
+    assert volume.p_value == pytest.approx(ttest_1samp(cncp_fronts, saferl_front).pvalue, rel=1e-9)
+    assert not any(c.claim.startswith("Oracle MORL") for c in claims.values())  # no morl rows: not claimed
+
+
+def test_every_claim_is_listed_for_a_full_grid(tmp_path):
+    offsets = {"cncp": 0.05, "conc": 0.1, "rc": 0.1, "saferl": 0.01, "morl": 0.3}
+    claims = claims_of(tmp_path, claim_rows(offsets, {**BASE_TRACKING, "saferl": 0.5, "morl": 0.2},
+                                            {"saferl": 0.0, "morl": 0.0}))
+    labels = [label for label, _ in claims]
+    assert labels.count("(a)") == 2 and labels.count("(b)") == 2 and labels.count("(d)") == 1
+    assert labels.count("(c)") == 2 * 2 * 3  # two oracles x violation, hypervolume x three conditioned methods
+    # MORL's run k (weight 0.1 (k + 1)) costs eps_k + 0.3 = 0.3, 0.5, 0.7; matched to eps descending (weights
+    # ascending: 0.4, 0.2, 0) its violations are 0, 0.3, 0.7: 0.333 on average, against CONC's 0.1
+    morl = claims[("(c)", "Oracle MORL average violation < CONC's")]
+    assert "means 0.333 vs 0.100" in morl.evidence and morl.verdict == "fails"
+
+
+@pytest.mark.parametrize("rise, expected", [(None, "holds"), ((1, 1.0, 0.005), "holds"),
+                                            ((2, 0.5, 0.02), "fails")])
+def test_monotone_noise_claim_fails_when_one_seed_breaks_it(tmp_path, rise, expected):
+    offsets = {"cncp": 0.05}
+    claims = claims_of(tmp_path, claim_rows(offsets, {"cncp": 0.3}, rise=rise))
+    [claim] = [c for (label, _), c in claims.items() if label == "(d)"]
+    assert claim.verdict == expected and claim.n == "3"
+    if rise is None:  # the cost rises 0.2 with every step of eps
+        assert "the cost falls at every smaller ε; least fall 0.2000" in claim.evidence
+    else:
+        seed, vx, amount = rise
+        assert f"{amount:+.4f} (seed {seed}, vx {vx:g} m/s, ε 0.2 → 0)" in claim.evidence
+
+
+def test_a_difference_without_spread_is_exact_and_one_seed_each_is_untested():
+    from quietpaw.evaluation.claims import compare, verdict
+
+    assert compare([0.1] * 3, [0.2] * 3).p_value == 0.0
+    assert verdict(compare([0.1] * 3, [0.2] * 3), lower=True, n=3) == "holds"
+    assert verdict(compare([0.2] * 3, [0.2] * 3), lower=True, n=3) == "undecided at n = 3"
+    assert compare([0.1], [0.2]) is None and verdict(None, lower=True, n=1) == "undecided at n = 1"
+
+
+@pytest.mark.slow
+def test_the_report_states_each_verdict_and_writes_claims_json(tmp_path):
+    import json
+
+    offsets = {"cncp": 0.05, "conc": 0.10, "rc": 0.02, "saferl": 0.052}
+    rows = claim_rows(offsets, {**BASE_TRACKING, "rc": 0.302, "saferl": 0.9}, {"saferl": 0.0})
+    path = write_report([write_csv(tmp_path / "eval", rows)], tmp_path / "out")
+    table = {(r[0], r[2]): r for r in table_rows(path.read_text(), "## Claims")}
+    assert table[("(a)", "CNCP average violation < CONC's")][3] == "**holds**"
+    assert table[("(a)", "CNCP average violation < R&C's")][3] == "**fails**"
+    assert table[("(b)", "CNCP hypervolume (mean over vx) > R&C's")][3] == "**undecided at n = 3**"
+    assert table[("(c)", "Oracle SafeRL hypervolume (mean over vx) > CNCP's")][3] == "**fails**"
+    assert table[("(c)", "Oracle SafeRL average violation < CNCP's")][5] == "1 vs 3"
+    saved = json.loads((tmp_path / "out" / "claims.json").read_text())
+    assert [(c["label"], c["claim"], f"**{c['verdict']}**") for c in saved] == [(r[0], r[2], r[3])
+                                                                               for r in table.values()]
+    assert "Welch's t-test" in path.read_text().split("## Claims")[1]
+
+
+def test_seeds_equal_up_to_rounding_have_no_spread(recwarn):
+    from scipy.stats import ttest_1samp
+
+    from quietpaw.evaluation.claims import compare
+
+    result = compare([0.1 + 0.2, 0.3, 0.3], [0.2, 0.25, 0.3])  # 0.1 + 0.2 != 0.3 in floating point
+    assert result.a[0] == result.a[1] == result.a[2] and result.test == "one-sample t against a"
+    # Welch's test against a side without spread is the one-sample test of the other side
+    assert result.p_value == pytest.approx(ttest_1samp([0.2, 0.25, 0.3], 0.3).pvalue, rel=1e-9)
+    assert not [w for w in recwarn if "catastrophic" in str(w.message)]

@@ -8,9 +8,10 @@ import argparse
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "report",
-        help="write report.md (Tables I, II) and figures from evaluation folders",
+        help="write report.md (Tables I, II, the claims' verdicts) and figures from evaluation folders",
         description="Read EVAL_DIR/eval.csv of each folder and write DIR/report.md with the "
-        "paper's Tables I and II plus Pareto-front, cost-vs-impact and epsilon-curve PNGs.",
+        "paper's Tables I and II, a verdict on each of its claims (also DIR/claims.json), plus "
+        "Pareto-front, cost-vs-impact and epsilon-curve PNGs.",
     )
     parser.add_argument("eval_dirs", nargs="+", metavar="EVAL_DIR", help="folder holding an eval.csv")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -22,13 +23,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from quietpaw.evaluation.report import CSV_NAME, REPORT_NAME, write_report
+    from quietpaw.evaluation.report import CLAIMS_NAME, CSV_NAME, REPORT_NAME, write_report
     from quietpaw.outputs import Output, check_outputs
 
     for name, value in (("--ref-cost", args.ref_cost), ("--ref-tracking", args.ref_tracking)):
         if not 0 < value < float("inf"):
             raise ValueError(f"{name} {value}: expected a reference point > 0 (the hypervolume's worst corner)")
-    check_outputs([Output("--out", args.out, directory=True, names=(REPORT_NAME, CSV_NAME))],
+    check_outputs([Output("--out", args.out, directory=True, names=(REPORT_NAME, CSV_NAME, CLAIMS_NAME))],
                   read_dirs=[("evaluation", d) for d in args.eval_dirs])
     path = write_report(args.eval_dirs, args.out, ref=(args.ref_cost, args.ref_tracking))
     print(f"wrote {path}")

@@ -3,7 +3,8 @@
 `write_report` reads `EVAL_DIR/eval.csv` files (one row per run, terrain, epsilon and
 target speed vx), pools them, and writes `report.md` plus PNG figures into one folder.
 Every aggregate is computed per seed first and then shown as mean ± std over seeds
-(population std, ddof 0). Metric definitions and choices: docs/evaluation.md.
+(population std, ddof 0); the paper's claims get a verdict from the same per-seed values
+(`quietpaw.evaluation.claims`). Metric definitions and choices: docs/evaluation.md.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from quietpaw.config import atomic_write_bytes
+from quietpaw.config import atomic_write_bytes, save_json, to_dict
 from quietpaw.evaluation import plots
 from quietpaw.evaluation.pareto import (
     hypervolume,
@@ -33,6 +34,7 @@ CONDITIONED = tuple(m.name for m in METHODS.values() if m.conditioned)  # the me
 TERRAINS = {"flat": "Even", "rough": "Rough"}  # terrain key -> Table I column
 CSV_NAME = "eval.csv"
 REPORT_NAME = "report.md"
+CLAIMS_NAME = "claims.json"  # the Claims table's rows (quietpaw.evaluation.claims)
 TABLE2_SCALE = 100.0  # Table II entries are in units of 1e-2, as in the paper
 DIGITS = 3  # decimals shown in the tables
 NO_DATA = "—"
@@ -195,10 +197,14 @@ def over_seeds(per_seed: Iterable[float]) -> Stat | None:
     return Stat(float(np.mean(finite)), float(np.std(finite))) if finite else None
 
 
+def per_seed_average(rows: Iterable[EvalRow], column: str) -> dict[int, float]:
+    """Per seed, the mean of `column` over all its rows (NaN where none is finite)."""
+    return {seed: _finite_mean(getattr(r, column) for r in g) for seed, g in _group(rows, lambda r: r.seed).items()}
+
+
 def seed_average(rows: Iterable[EvalRow], column: str) -> Stat | None:
     """Table I cell: per seed, mean of `column` over all its rows; then over seeds."""
-    by_seed = _group(rows, lambda r: r.seed)
-    return over_seeds(_finite_mean(getattr(r, column) for r in g) for g in by_seed.values())
+    return over_seeds(per_seed_average(rows, column).values())
 
 
 def objective_points(rows: Iterable[EvalRow]) -> np.ndarray:
@@ -223,6 +229,11 @@ def per_seed_front_metrics(
         if points.shape[0]:
             metrics.setdefault(seed, {})[vx] = front_metrics(points, ref)
     return metrics
+
+
+def per_seed_front_average(rows: Iterable[EvalRow], ref: tuple[float, float], name: str) -> dict[int, float]:
+    """Per seed, the front metric `name` (a FrontMetrics field) averaged over its speeds (Table II's Avg.)."""
+    return {seed: _pick(by_vx, name, None) for seed, by_vx in per_seed_front_metrics(rows, ref).items()}
 
 
 def epsilon_curve(
@@ -460,7 +471,8 @@ def write_report(
     eval_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, ref: tuple[float, float] = (1.0, 1.5),
     preface: str | None = None,
 ) -> Path:
-    """Write `out_dir/report.md` and its PNG figures from the eval.csv of `eval_dirs`.
+    """Write `out_dir/report.md`, its PNG figures and `claims.json` (the verdicts of its Claims table) from
+    the eval.csv of `eval_dirs`.
 
     `ref` is the hypervolume reference point (normalized cost, tracking error m/s);
     both objectives are divided by it before computing the Table II metrics.
@@ -469,6 +481,8 @@ def write_report(
     if len(ref) != 2 or not all(math.isfinite(v) and v > 0 for v in ref):
         raise ValueError(f"ref: expected two positive numbers (cost, tracking error m/s), got {ref!r}")
     ref = (float(ref[0]), float(ref[1]))
+    from quietpaw.evaluation.claims import claims_markdown, claims_note, evaluate_claims  # it reads this module
+
     rows = load_eval(eval_dirs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -514,9 +528,13 @@ def write_report(
     for terrain, name in TERRAINS.items():
         table = table2(rows, terrain, ref)
         parts += [f"### {name} terrain", *((table, note) if table else ("No conditioned method evaluated here.",))]
+    claims = evaluate_claims(rows, ref)
+    parts += ["## Claims", claims_markdown(claims) if claims else "No claim has both of its methods here.",
+              claims_note()]
     parts.append("## Figures")
     for caption, path in write_figures(rows, out, ref).items():
         parts += [f"### {caption}", f"![{caption}]({path.name})"]
+    save_json(out / CLAIMS_NAME, [to_dict(c) for c in claims])
     report = out / REPORT_NAME
     atomic_write_bytes(report, ("\n\n".join(parts) + "\n").encode())
     return report
