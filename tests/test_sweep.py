@@ -13,7 +13,6 @@ import threading
 import time
 
 import pytest
-import ray
 
 from quietpaw.cli import main
 from quietpaw.policy.checkpoint import load_checkpoint
@@ -93,6 +92,8 @@ def swept(tmp_path_factory):
     (root / "rc-flat-s0" / "config.json").write_text("{not json")
     save_plan(root, make_plan("flat", 1, METHODS, iterations=ITERATIONS))  # what the sweep saves first
     status_before = status_of(root)
+
+    import ray  # here, not at the top: only the worker that runs the sweep pays for importing it
 
     # Ray starts its workers 15 nice steps below this process; in a parallel suite that starves them behind the
     # other test workers, so here they run at this process's priority (the sweep itself keeps Ray's default)
