@@ -356,14 +356,22 @@ def test_an_achieved_speed_reference_divides_by_the_reference_at_the_walked_spee
     n, steps = 2, 100
     actions = torch.from_numpy(np.random.default_rng(3).uniform(-0.3, 0.3, (steps, n, NUM_JOINTS)).astype(np.float32))
     runs = {}
-    for reference in ("speed", "achieved"):
+    for name, reference in (("speed", "speed"), ("achieved", "achieved"), ("held", "achieved")):
         cfg = quiet_cfg()
         cfg.cost = cost_mod.CostConfig(reference=reference, e_ref=0.44, ref_exponent=1.75, ref_floor_mps=0.3)
         env = Go2Env(cfg, n, seed=0, num_threads=1)
         env.fix_commands(1.0)
         env.reset()
-        runs[reference] = np.array([env.step(a).cost.numpy().astype(np.float64) for a in actions]), env
-    c_speed, c_achieved = runs["speed"][0], runs["achieved"][0]
+        costs = []
+        for k, a in enumerate(actions):
+            if name == "held":  # the curriculum holds the commanded speed for the first half
+                env.set_commanded_reference(k < steps // 2)
+            costs.append(env.step(a).cost.numpy().astype(np.float64))
+        runs[name] = np.array(costs), env
+    c_speed, c_achieved, c_held = runs["speed"][0], runs["achieved"][0], runs["held"][0]
+    # held: the commanded speed's reference, then the walked one, which kept smoothing meanwhile
+    np.testing.assert_allclose(c_held[: steps // 2], c_speed[: steps // 2], rtol=1e-12)
+    np.testing.assert_allclose(c_held[steps // 2:], c_achieved[steps // 2:], rtol=1e-12)
     assert (c_speed > 0).mean() > 0.5  # stepping in place makes noise
     walked = runs["achieved"][1].walked_speed
     assert (walked < 0.3).all()  # it barely moves: by the end the reference reads the floor

@@ -278,6 +278,29 @@ def test_released_gait_terms_decay_to_zero_while_the_others_keep_the_final_scale
     assert old.released == () and gait_term_scales(old, 1000, 1000)["feet_clearance"] == 0.25
 
 
+def test_the_walked_speed_reference_reads_the_command_for_the_first_fraction_of_the_run():
+    """The trainer tells the env, each iteration, whether the "achieved" reference still reads the commanded
+    speed (`curriculum.commanded_reference_until`; the env side is tested in test_env.py)."""
+    from quietpaw.learn.trainer import Trainer
+    from quietpaw.task.curriculum import commanded_reference
+    from quietpaw.task.env import Go2Env
+
+    cfg = CurriculumConfig(commanded_reference_until=0.6)
+    assert [commanded_reference(cfg, k, 10) for k in (0, 5, 6, 9)] == [True, True, False, False]
+    assert not commanded_reference(CurriculumConfig(), 0, 10)  # the default: the walked speed throughout
+    train = make_train_config("cncp", iterations=5, **train_kwargs(num_envs=2, curriculum=cfg))
+    train.ppo.num_steps, train.ppo.num_minibatches, train.ppo.num_epochs = 2, 1, 1
+    env = Go2Env(train.env, train.num_envs, seed=0, num_threads=1)
+    try:
+        trainer, held = Trainer(train, env), []
+        for k in range(5):
+            trainer.iterate(k)
+            held.append(env.commanded_reference)
+        assert held == [True, True, True, False, False]
+    finally:
+        env.close()
+
+
 @pytest.mark.slow
 def test_a_second_writer_of_a_run_directory_is_refused_naming_the_holder(tmp_path, capsys):
     """Before the lock, two `quietpaw train` on one directory both ran and interleaved two seeds into

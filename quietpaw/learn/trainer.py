@@ -24,7 +24,7 @@ from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
 from quietpaw.policy.methods import get_method
 from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
 from quietpaw.learn.storage import RolloutStorage, bootstrap
-from quietpaw.task.curriculum import gait_reward_scale, gait_term_scales
+from quietpaw.task.curriculum import commanded_reference, gait_reward_scale, gait_term_scales
 
 if TYPE_CHECKING:
     from quietpaw.task.env import StepResult
@@ -60,6 +60,9 @@ class TaskEnv(Protocol):
 
     def set_gait_reward_scales(self, scales: dict[str, float]) -> None:
         """The gait-reward curriculum's multiplier of each gait term for the coming iteration."""
+
+    def set_commanded_reference(self, on: bool) -> None:
+        """Whether the walked-speed cost reference reads the commanded speed in the coming iteration."""
 
     def state_dict(self) -> dict: ...
 
@@ -205,6 +208,7 @@ class Trainer:
         cfg = self.cfg
         scale = gait_reward_scale(cfg.curriculum, iteration, cfg.iterations)
         self.env.set_gait_reward_scales(gait_term_scales(cfg.curriculum, iteration, cfg.iterations))
+        self.env.set_commanded_reference(commanded_reference(cfg.curriculum, iteration, cfg.iterations))
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()

@@ -271,7 +271,8 @@ _PRESETS: dict[str, dict] = {
                 env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05),
                               cost=CostConfig(reference="achieved", e_ref=0.44, delta_l_db=10.0),
                               randomization=RandomizationConfig(elliptic_cone_share=0.5)),
-                ppo=PPOConfig(init_action_std=0.5), lagrange=LagrangeConfig(lambda_max=6.0)),
+                ppo=PPOConfig(init_action_std=0.5), lagrange=LagrangeConfig(lambda_max=6.0),
+                curriculum=CurriculumConfig(commanded_reference_until=0.6)),
     "paper": dict(num_envs=4000, iterations=10000, checkpoint_interval=500, network=NetworkConfig()),
 }
 

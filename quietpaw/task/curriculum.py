@@ -1,4 +1,5 @@
-"""Gait-reward curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay towards quiet walking.
+"""Gait-reward curriculum (paper Sec. IV-A): gait rewards on, then a sigmoid decay towards quiet walking;
+and the noise cost's walked-speed reference held at the commanded speed while the policy learns to walk.
 
 It sits beside the command curriculum (`commands.CommandSampler`, which widens the vx range as
 tracking improves): both shape the task over a run, the learner only reports its iteration.
@@ -33,9 +34,17 @@ class CurriculumConfig:
     # the foot to the commanded apex, which sets the touchdown speed a quiet epsilon must lower; the
     # contact schedule (the steps themselves) and the footholds keep final_scale.
     released: tuple[str, ...] = ("feet_clearance",)
+    # Fraction of the run during which the cost's walked-speed reference (`cost.reference` "achieved")
+    # reads the commanded speed instead. Under the walked speed from the start a policy that does not
+    # walk yet finds standing the cheapest quiet (E_ref at the floor speed is 8x stricter than at
+    # 1 m/s) and the quiet epsilons never learn to walk; under the commanded speed they walk, but
+    # slowly, since walking slower is cheaper against a fixed E_ref (docs/experiments/2026-12-21-*).
+    # No effect under the other references.
+    commanded_reference_until: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0)):
+        for name, lo in (("centre_fraction", 0.0), ("width_fraction", 1e-6), ("final_scale", 0.0),
+                         ("commanded_reference_until", 0.0)):
             in_range(f"curriculum.{name}", getattr(self, name), lo, 1.0)
         self.released = tuple(self.released)
         gait = [name for name, term in TERMS.items() if term.gait]
@@ -70,3 +79,9 @@ def gait_term_scales(cfg: CurriculumConfig, iteration: int, iterations: int) -> 
     decay = _decay(cfg, iteration, iterations)
     kept = gait_reward_scale(cfg, iteration, iterations)
     return {name: decay if name in cfg.released else kept for name, term in TERMS.items() if term.gait}
+
+
+def commanded_reference(cfg: CurriculumConfig, iteration: int, iterations: int) -> bool:
+    """Whether the walked-speed cost reference reads the commanded speed at `iteration` of a run of
+    `iterations` (the first `commanded_reference_until` of the run)."""
+    return iteration < cfg.commanded_reference_until * iterations

@@ -92,6 +92,7 @@ class Go2Env:
         self.stall_speed = np.zeros(N)  # smoothed trunk speed along the velocity command (m/s)
         self.stall_time = np.zeros(N)  # how long it has stayed below the stall threshold (s)
         self.walked_speed = np.zeros(N)  # smoothed planar trunk speed (m/s), for cost reference "achieved"
+        self.commanded_reference = False  # curriculum: reference "achieved" reads the commanded speed for now
         self.command_timer = np.zeros(N)
         self.push_timer = np.zeros(N)
         self.friction = np.full(N, engine.nominal_friction)
@@ -122,6 +123,11 @@ class Go2Env:
             if not 0.0 <= scale <= 1.0:
                 raise ValueError(f"gait reward scale of {name} must lie in [0, 1], got {scale}")
         self.gait_scales = {name: float(scale) for name, scale in scales.items()}
+
+    def set_commanded_reference(self, on: bool) -> None:
+        """Curriculum: the walked-speed cost reference ("achieved") reads the commanded speed while `on`
+        (the trunk speed is still smoothed meanwhile, so switching off needs no warm-up)."""
+        self.commanded_reference = bool(on)
 
     def fix_commands(self, vx, vy=0.0, yaw_rate=0.0) -> None:
         """Hold the environments at these velocity commands (evaluation), no resampling; each
@@ -238,7 +244,8 @@ class Go2Env:
 
     def _reference_speed(self, kin: Kinematics) -> np.ndarray:
         """(N,) the planar speed (m/s) E_ref(v) reads: the commanded one, or for reference "achieved" the
-        trunk's, smoothed over `cost.REFERENCE_SMOOTHING_S` from the commanded speed at the episode's start."""
+        trunk's, smoothed over `cost.REFERENCE_SMOOTHING_S` from the commanded speed at the episode's start
+        (the commanded one while the curriculum holds `commanded_reference`)."""
         commanded = np.hypot(self.commands[:, C.VX], self.commands[:, C.VY])
         if self.cfg.cost.reference != "achieved":
             return commanded
@@ -246,7 +253,7 @@ class Go2Env:
         start = self.episode_steps == 0
         self.walked_speed[start] = commanded[start]
         self.walked_speed += min(self.dt / cost_mod.REFERENCE_SMOOTHING_S, 1.0) * (walked - self.walked_speed)
-        return self.walked_speed
+        return commanded if self.commanded_reference else self.walked_speed
 
     def _rewards(self, sub: Substeps, st: State, kin: Kinematics, targets: np.ndarray):
         """r_t (N,) and the scaled terms (`rewards.combine`) of this step."""
