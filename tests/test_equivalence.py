@@ -8,7 +8,7 @@ the 20 iterations, so values are compared to 2e-4; a change of results moves the
 (the sliding weight 0.5 -> 0.1 moved the first iteration's cost by 12 %).
 The config is pinned here, not taken from the cpu preset: the reference was recorded under the
 preset of the time (one E_ref for all speeds, dL 20 dB, cap 3, one friction cone), which the
-recipe (issue 31) has since replaced, and a change of defaults is not a change of results.
+knob's recipe has since replaced, and a change of defaults is not a change of results.
 Regenerate (only for an intended change of results): python tests/test_equivalence.py
 """
 
