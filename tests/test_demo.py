@@ -25,27 +25,18 @@ from quietpaw.demo.results import TABLE_COLUMNS
 from quietpaw.demo.runner import DemoConfig, run_demo
 from quietpaw.demo.verify import verify_demo_output, video_frames
 from quietpaw.demo.video_file import video_format, write_video
-from quietpaw.policy.config import make_train_config
-from quietpaw.learn.runner import Runner
 from quietpaw.task import commands as C
 
-from tiny import train_kwargs
+from tiny import train_tiny
 
 SMALL_FRAMES = RenderConfig(width=160, height=96)
 GL_REASON = unavailable_reason()
 needs_gl = pytest.mark.skipif(GL_REASON is not None, reason=f"cannot render offscreen here: {GL_REASON}")
 
 
-def train(root, method, **kw):
-    cfg = make_train_config(method, "flat", iterations=1, **train_kwargs(num_envs=4, **kw))
-    run_dir = root / method
-    Runner.create(cfg, run_dir).learn(progress=False)
-    return run_dir
-
-
 @pytest.fixture(scope="module")
 def cncp(tmp_path_factory):
-    return train(tmp_path_factory.mktemp("runs"), "cncp")
+    return train_tiny(tmp_path_factory.mktemp("runs"), "cncp", name="cncp")
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +116,7 @@ def test_demo_errors_name_the_problem(cncp, tmp_path, capsys):
         DemoConfig(epsilons=(0.0, 1.5))
     with pytest.raises(ConfigError, match="at least two"):
         DemoConfig(epsilons=(0.5,))
-    ppo = train(tmp_path, "ppo")
+    ppo = train_tiny(tmp_path, "ppo", name="ppo")
     with pytest.raises(ConfigError, match="without an epsilon input"):
         load_conditioned(ppo)
 

@@ -23,15 +23,13 @@ from quietpaw.evaluation.rollout_grid import (
     plan_runs,
 )
 from quietpaw.policy.checkpoint import load_checkpoint, save_checkpoint
-from quietpaw.policy.config import make_train_config
 from quietpaw.policy.methods import METHODS
 from quietpaw.policy.load import load_policy
-from quietpaw.learn.runner import Runner
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
 from quietpaw.task.kinematics import quat_rotate_inverse
 
-from tiny import train_kwargs
+from tiny import train_tiny
 
 SPEEDS = (0.5, 1.5)
 DURATION, SETTLE = 1.0, 0.4  # s: 50 policy steps, tracking averaged over the last 30
@@ -40,17 +38,10 @@ FAST = ["--speeds", "1.0", "--episodes", "1", "--duration", "0.3", "--settle", "
         "--no-progress", "--torch-threads", "1", "--physics-threads", "1"]
 
 
-def train(root, method, terrain="flat", **kw):
-    cfg = make_train_config(method, terrain, iterations=1, **train_kwargs(num_envs=4, **kw))
-    run_dir = root / f"{method}-{terrain}"
-    Runner.create(cfg, run_dir).learn(progress=False)
-    return run_dir
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
-    return {"cncp": train(root, "cncp"), "saferl": train(root, "saferl", epsilon=0.2)}
+    return {"cncp": train_tiny(root, "cncp"), "saferl": train_tiny(root, "saferl", epsilon=0.2)}
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +131,7 @@ def test_a_cell_matches_direct_single_env_rollouts(runs, evaluated, method, epsi
 def test_only_the_first_episode_of_each_environment_counts(tmp_path):
     # A real run whose task ends an episode at 0.02 rad of trunk tilt: it "falls" within a few
     # steps, is reset by Go2Env and falls again; only the first episode may count.
-    run = train(tmp_path, "cncp", env=EnvConfig(max_tilt=0.02))
+    run = train_tiny(tmp_path, "cncp", env=EnvConfig(max_tilt=0.02))
     result = evaluate_runs([run], tmp_path / "out", dataclasses.replace(GRID, epsilons=(0.5,), speeds=(1.0,)),
                            progress=False)
     (row,) = result.rows
@@ -186,7 +177,7 @@ def test_cli_writes_refuses_to_overwrite_and_forces(runs, tmp_path, capsys):
 def test_terrain_mismatches_warn(runs, tmp_path, capsys):
     _, warnings = plan_runs([runs["cncp"]], GridConfig(terrain="rough", physics_threads=1))
     assert warnings == [f"run {runs['cncp'].name} was trained on flat terrain and is evaluated on rough"]
-    rough = train(tmp_path, "ppo", "rough")
+    rough = train_tiny(tmp_path, "ppo", "rough")
     _, warnings = plan_runs([runs["cncp"], rough], GridConfig(physics_threads=1))
     assert len(warnings) == 1 and "different terrains" in warnings[0] and "ppo-rough: rough" in warnings[0]
     assert main(["eval", str(runs["cncp"]), str(rough), "--out", str(tmp_path / "mixed"), *FAST]) == 0
@@ -208,10 +199,10 @@ def test_a_rough_field_too_small_for_an_episode_is_refused_but_never_held_agains
         torch.save(ckpt, run_dir / "last.pt")
         return run_dir
 
-    flat = saved_with_the_old_field(train(tmp_path, "ppo", "flat"))
+    flat = saved_with_the_old_field(train_tiny(tmp_path, "ppo", "flat"))
     (plan,), _ = plan_runs([flat], GridConfig(terrain="rough", physics_threads=1))
     assert plan.env.terrain == "rough" and plan.env.rough == TerrainConfig()
-    rough = saved_with_the_old_field(train(tmp_path, "ppo", "rough"))
+    rough = saved_with_the_old_field(train_tiny(tmp_path, "ppo", "rough"))
     assert main(["eval", str(rough), "--out", str(tmp_path / "e"), *FAST]) == 2
     assert "rough.size_m = 40 m: too small" in capsys.readouterr().err
 
