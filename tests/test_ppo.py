@@ -13,6 +13,7 @@ from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_va
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.env import Go2Env
+from quietpaw.task.rewards import RewardConfig
 
 from tiny import NET
 
@@ -141,6 +142,12 @@ def test_adaptive_kl_schedule_moves_the_learning_rate_towards_the_target():
     assert ppo.learning_rate == pytest.approx(1.5e-3)
 
 
+# The paper's cost normalization (one E_ref for every speed, 20 dB of span; the TrainConfig defaults) rather than
+# the cpu preset's tight one (E_ref(v) a few dB above a trained gait, 10 dB): under it an untrained policy's
+# epsilon 1 is within its bound and its per-step costs are small, as the two tests below assume.
+LOOSE = EnvConfig(rewards=RewardConfig(sigma_neg=0.05))
+
+
 def value_losses(trainer: Trainer) -> tuple[float, float]:
     st = trainer.storage
     eps = st.epsilon.expand(st.num_steps, -1).flatten()
@@ -155,7 +162,7 @@ def test_updates_on_the_real_go2_task_reduce_the_value_losses():
     # fall_cost 0: the regression is checked on the plain cost stream (falls add a large
     # constant target that one update cannot fit)
     cfg = make_train_config("cncp", num_envs=8, iterations=10, network=NET, torch_threads=1, physics_threads=1,
-                            ppo=PPOConfig(init_action_std=0.5, fall_cost=0.0))
+                            ppo=PPOConfig(init_action_std=0.5, fall_cost=0.0), env=LOOSE)
     env = Go2Env(cfg.env, cfg.num_envs, seed=0, num_threads=1)
     try:
         trainer = Trainer(cfg, env)
@@ -214,7 +221,7 @@ def test_cncp_has_a_multiplier_per_env_and_saferl_one_shared():
     lagrange = {}
     for method, extra in (("cncp", {}), ("saferl", {"epsilon": 0.0})):
         cfg = make_train_config(method, num_envs=8, iterations=3, network=NET, torch_threads=1, physics_threads=1,
-                                **extra)
+                                env=LOOSE, **extra)
         env = Go2Env(cfg.env, cfg.num_envs, seed=2, num_threads=1)
         try:
             trainer = Trainer(cfg, env)
