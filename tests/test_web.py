@@ -208,6 +208,9 @@ def test_meshes_are_simplified_without_moving_them():
 # ---------------------------------------------------------------- the page
 
 
+METER_JS = "() => { const e = document.querySelector('.qp-meter'); return e ? Object.assign({}, e.dataset) : null; }"
+
+
 class Page:
     """The viewer's page in a headless Chromium, with every request it made."""
 
@@ -223,7 +226,13 @@ class Page:
         self.page.wait_for_selector(".qp-meter", timeout=60_000)
 
     def meter(self) -> dict:
-        data = self.page.locator(".qp-meter").evaluate("e => Object.assign({}, e.dataset)")
+        # Read in one call of the page's own thread: the viewer replaces the meter's element as it updates it, and
+        # a locator that resolves the element first and evaluates on it second can lose that race every time
+        # on a loaded machine (30 s of retries seen).
+        end = time.monotonic() + 30
+        while (data := self.page.evaluate(METER_JS)) is None:
+            assert time.monotonic() < end, "the page has had no meter for 30 s"
+            time.sleep(0.05)
         return {k: (float(v) if v not in ("", "hard", "wood", "rubber", "carpet") else v) for k, v in data.items()}
 
     def wait(self, until, timeout_s: float, what: str) -> dict:
