@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from quietpaw.evaluation.probe import GATE_PENALTY, GATES, probe
+from quietpaw.evaluation.probe import GATE_PENALTY, GATES, TRACKING_MISS_DB, probe
 from quietpaw.policy.config import ProbeConfig
 from quietpaw.policy.load import load_policy
 
@@ -37,5 +37,6 @@ def test_a_tighter_tracking_limit_fails_its_gate_and_costs_the_penalty(shipped):
     strict = dataclasses.replace(CFG, max_tracking_error=p["probe_worst_tracking_error"] / 2)
     q = probe(policy, strict, physics_threads=2)
     assert q["probe_gate_tracking"] == 0.0 and q["probe_gate_falls"] == 1.0
-    assert q["probe_score"] == pytest.approx(GATE_PENALTY - q["probe_knob_db"])
+    miss = q["probe_worst_tracking_error"] - strict.max_tracking_error  # graded: how far the worst cell misses
+    assert q["probe_score"] == pytest.approx(GATE_PENALTY + TRACKING_MISS_DB * miss - q["probe_knob_db"])
     assert q["probe_knob_db"] == pytest.approx(p["probe_knob_db"])  # the same rollouts, only the gate moved

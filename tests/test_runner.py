@@ -376,9 +376,11 @@ def test_best_checkpoint_is_the_best_on_the_fixed_probe_not_on_training_rollouts
     Runner.create(make_train_config("cncp", iterations=3, **SMALL), run_dir).learn(progress=False)
     last, best = load_checkpoint(run_dir / "last.pt"), load_checkpoint(run_dir / "best.pt")
     p = last["probe"]
-    # a conditioned method is scored on its knob: failed gates first, then the knob's width in dB(A)
+    # a conditioned method is scored on its knob: failed gates first (the tracking one graded by its miss in
+    # m/s), then the knob's width in dB(A)
     failed = sum(p[g] == 0.0 for g in ("probe_gate_falls", "probe_gate_tracking", "probe_gate_monotone"))
-    assert last["score"] == pytest.approx(100.0 * failed - p["probe_knob_db"])
+    miss = max(0.0, p["probe_worst_tracking_error"] - PROBE.max_tracking_error)
+    assert last["score"] == pytest.approx(100.0 * failed + 40.0 * miss - p["probe_knob_db"])
     assert p["probe_knob_db"] == pytest.approx(min(p["probe_knob_mjx_db"], p["probe_knob_cone_db"] + 2.0))
     # probe.csv: every checkpoint's probe, in the order they were taken, the last one as last.pt holds it
     with open(run_dir / "probe.csv") as f:

@@ -13,10 +13,13 @@ For an epsilon-conditioned method the probe scores what the user is promised, th
     knob       = min(knob_mjx, knob_cone + cone_allowance_db)
     gates      = no fall in any cell (both cones); tracking error <= max_tracking_error in every
                  cell; at every speed dB(A) never rises by more than monotone_tol_db as epsilon falls
-    score      = GATE_PENALTY * (gates failed) - knob            (best.pt minimizes it)
+    miss       = max(0, worst cell's tracking error - max_tracking_error)     (m/s)
+    score      = GATE_PENALTY * (gates failed) + TRACKING_MISS_DB * miss - knob   (best.pt minimizes it)
 
 so a checkpoint that passes every gate beats one that does not, and among equals the wider knob
-wins. Unconditioned methods have no knob: their score is
+wins. The miss grades a failed tracking gate: without it, when no checkpoint of a run tracks within
+the limit, a standing quiet end (about 1 m/s off, and silent) made the widest "knob" and was picked
+(docs/experiments/2026-12-21-recipe-seed0.md). Unconditioned methods have no knob: their score is
 
     score = mean tracking error (m/s) + mean violation max(0, c_hat - eps) + fall rate
 
@@ -39,6 +42,7 @@ from quietpaw.policy.config import ProbeConfig
 from quietpaw.policy.load import LoadedPolicy
 
 GATE_PENALTY = 100.0  # dB of knob a failed gate costs in the score: more than any knob is wide
+TRACKING_MISS_DB = 40.0  # dB of knob per m/s the worst cell misses the tracking limit by: standing at 1 m/s costs 40
 GATES = ("probe_gate_falls", "probe_gate_tracking", "probe_gate_monotone")
 
 
@@ -98,11 +102,12 @@ def probe(policy: LoadedPolicy, cfg: ProbeConfig = ProbeConfig(), physics_thread
              "probe_gate_tracking": worst_tracking <= cfg.max_tracking_error,
              "probe_gate_monotone": rise <= cfg.monotone_tol_db}
     failed = sum(not ok for ok in gates.values())
+    miss = max(0.0, worst_tracking - cfg.max_tracking_error)
     knob_ok = math.isfinite(knob)
     quiet = next(c for c in cells if c["vx"] == cfg.knob_speed and c["epsilon"] == ends[0])
     out.update({"probe_knob_db": knob, "probe_knob_mjx_db": knob_mjx, "probe_knob_cone_db": knob_cone,
                 "probe_quiet_db_a": quiet["db_a"], "probe_quiet_tracking_error": quiet["tracking_error"],
                 "probe_worst_tracking_error": worst_tracking, "probe_monotone_rise_db": rise,
                 **{name: float(ok) for name, ok in gates.items()},
-                "probe_score": GATE_PENALTY * failed - knob if knob_ok else math.inf})
+                "probe_score": GATE_PENALTY * failed + TRACKING_MISS_DB * miss - knob if knob_ok else math.inf})
     return out
