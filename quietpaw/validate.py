@@ -98,3 +98,9 @@ def low_high(name: str, value: object, what: str | None = None) -> None:
     ok = (isinstance(value, (tuple, list)) and len(value) == 2 and all(is_number(v) for v in value)
           and value[0] <= value[1])
     require(ok, name, value, what or "(low, high) with low <= high")
+
+
+def run_window(name: str, value: object) -> None:
+    """A window (start, end) of a schedule, as fractions of the run: 0 <= start <= end <= 1."""
+    low_high(name, value, "two fractions of the run, 0 <= start <= end <= 1")
+    require(0.0 <= value[0] and value[1] <= 1.0, name, value, "two fractions of the run, 0 <= start <= end <= 1")  # type: ignore[index]

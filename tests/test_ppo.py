@@ -7,8 +7,9 @@ import torch
 
 from quietpaw.policy.actor_critic import ActorCritic
 from quietpaw.policy.conditioning import CONDITIONINGS
+from quietpaw.config import ConfigError
 from quietpaw.policy.config import LagrangeConfig, PPOConfig, make_train_config
-from quietpaw.learn.ppo_lagrangian import PPOLagrangian, lagrangian_advantage, standardize
+from quietpaw.learn.ppo_lagrangian import PPOLagrangian, kl_target, lagrangian_advantage, standardize
 from quietpaw.learn.storage import RolloutStorage, _gae, bootstrap, explained_variance
 from quietpaw.learn.trainer import Trainer
 from quietpaw.task.config import EnvConfig
@@ -140,6 +141,18 @@ def test_adaptive_kl_schedule_moves_the_learning_rate_towards_the_target():
     assert all(g["lr"] == ppo.learning_rate for g in ppo.optimizer.param_groups)
     ppo._adapt_learning_rate(0.01)  # on target: unchanged
     assert ppo.learning_rate == pytest.approx(1.5e-3)
+    ppo.desired_kl = 0.004  # the annealed target (`kl_target`) rules, not the config's
+    ppo._adapt_learning_rate(0.01)
+    assert ppo.learning_rate == pytest.approx(1e-3)
+
+
+def test_the_kl_target_falls_geometrically_over_its_window():
+    cfg = PPOConfig(desired_kl=0.01, desired_kl_end=0.0025, kl_anneal=(0.5, 1.0))
+    targets = [kl_target(cfg, k, 100) for k in (0, 50, 75, 100)]
+    assert targets == pytest.approx([0.01, 0.01, 0.005, 0.0025])  # halfway through the window: the geometric mean
+    assert kl_target(PPOConfig(desired_kl=0.02), 99, 100) == 0.02  # no end: the target throughout
+    with pytest.raises(ConfigError, match=r"ppo.kl_anneal = \(0.9, 0.5\): expected two fractions of the run"):
+        PPOConfig(desired_kl_end=0.001, kl_anneal=(0.9, 0.5))
 
 
 # The paper's cost normalization (one E_ref for every speed, 20 dB of span; the TrainConfig defaults) rather than

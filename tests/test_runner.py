@@ -280,7 +280,8 @@ def test_released_gait_terms_decay_to_zero_while_the_others_keep_the_final_scale
 
 def test_the_walked_speed_reference_reads_the_command_for_the_first_fraction_of_the_run():
     """The trainer tells the env, each iteration, whether the "achieved" reference still reads the commanded
-    speed (`curriculum.commanded_reference_until`; the env side is tested in test_env.py)."""
+    speed (`curriculum.commanded_reference_until`; the env side is tested in test_env.py), and the PPO
+    update its KL target (`ppo.desired_kl_end`)."""
     from quietpaw.learn.trainer import Trainer
     from quietpaw.task.curriculum import commanded_reference
     from quietpaw.task.env import Go2Env
@@ -290,13 +291,16 @@ def test_the_walked_speed_reference_reads_the_command_for_the_first_fraction_of_
     assert not commanded_reference(CurriculumConfig(), 0, 10)  # the default: the walked speed throughout
     train = make_train_config("cncp", iterations=5, **train_kwargs(num_envs=2, curriculum=cfg))
     train.ppo.num_steps, train.ppo.num_minibatches, train.ppo.num_epochs = 2, 1, 1
+    train.ppo.desired_kl, train.ppo.desired_kl_end, train.ppo.kl_anneal = 0.01, 0.001, (0.2, 0.6)
     env = Go2Env(train.env, train.num_envs, seed=0, num_threads=1)
     try:
-        trainer, held = Trainer(train, env), []
+        trainer, held, targets = Trainer(train, env), [], []
         for k in range(5):
             trainer.iterate(k)
             held.append(env.commanded_reference)
+            targets.append(trainer.ppo.desired_kl)
         assert held == [True, True, True, False, False]
+        assert targets == pytest.approx([0.01, 0.01, 10 ** -2.5, 0.001, 0.001])
     finally:
         env.close()
 

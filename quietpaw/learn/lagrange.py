@@ -70,14 +70,20 @@ def identity_level(cost: torch.Tensor) -> torch.Tensor:
     return cost
 
 
+def window_progress(window: tuple[float, float], iteration: int, iterations: int) -> float:
+    """How far `iteration` (0-based) of a run of `iterations` is through `window` (fractions of the run):
+    0 up to its start, 1 from its end on, linear between."""
+    start, end = (f * iterations for f in window)
+    return 1.0 if iteration >= end else 0.0 if iteration <= start else (iteration - start) / (end - start)
+
+
 def lambda_cap(cfg: LagrangeConfig, iteration: int, iterations: int) -> float:
     """The multiplier cap at `iteration` (0-based) of a run of `iterations`: cfg.lambda_max_start
     until cap_rise[0] * iterations, linear to cfg.lambda_max at cap_rise[1] * iterations, then
     lambda_max (lambda_max throughout when lambda_max_start is None)."""
     if cfg.lambda_max_start is None:
         return cfg.lambda_max
-    start, end = (f * iterations for f in cfg.cap_rise)
-    rise = 1.0 if iteration >= end else 0.0 if iteration <= start else (iteration - start) / (end - start)
+    rise = window_progress(cfg.cap_rise, iteration, iterations)
     return cfg.lambda_max_start + rise * (cfg.lambda_max - cfg.lambda_max_start)
 
 

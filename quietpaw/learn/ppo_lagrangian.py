@@ -39,6 +39,7 @@ from torch import nn
 
 from quietpaw.policy.actor_critic import ActorCritic
 from quietpaw.policy.config import PPOConfig
+from quietpaw.learn.lagrange import window_progress
 from quietpaw.learn.storage import RolloutStorage, explained_variance
 
 # What `update` reports (means over minibatches, then the diagnostics), in metrics.csv order.
@@ -67,12 +68,23 @@ def gaussian_kl(mean_old: torch.Tensor, std_old: torch.Tensor, mean_new: torch.T
             - 0.5).sum(-1)
 
 
+def kl_target(cfg: PPOConfig, iteration: int, iterations: int) -> float:
+    """The adaptive schedule's KL target at `iteration` (0-based) of a run of `iterations`:
+    cfg.desired_kl until kl_anneal[0] * iterations, geometric to cfg.desired_kl_end at kl_anneal[1] *
+    iterations, then desired_kl_end (desired_kl throughout when desired_kl_end is None)."""
+    if cfg.desired_kl_end is None:
+        return cfg.desired_kl
+    return cfg.desired_kl * (cfg.desired_kl_end / cfg.desired_kl) ** window_progress(cfg.kl_anneal, iteration,
+                                                                                      iterations)
+
+
 class PPOLagrangian:
     """Adam on actor and both critics with the clipped-surrogate Lagrangian objective."""
 
     def __init__(self, model: ActorCritic, cfg: PPOConfig) -> None:
         self.model = model
         self.cfg = cfg
+        self.desired_kl = cfg.desired_kl  # the adaptive schedule's target now (`kl_target`, set per iteration)
         self.learning_rate = cfg.learning_rate
         self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
         self.networks: tuple[nn.Module, ...] = (model.actor, model.reward_critic, model.cost_critic)
@@ -133,9 +145,9 @@ class PPOLagrangian:
     def _adapt_learning_rate(self, kl: float) -> None:
         """Adaptive-KL schedule: step size / 1.5 above 2x the target KL, x 1.5 below half of it."""
         cfg = self.cfg
-        if kl > 2.0 * cfg.desired_kl:
+        if kl > 2.0 * self.desired_kl:
             self.learning_rate = max(cfg.min_learning_rate, self.learning_rate / 1.5)
-        elif 0.0 < kl < 0.5 * cfg.desired_kl:
+        elif 0.0 < kl < 0.5 * self.desired_kl:
             self.learning_rate = min(cfg.max_learning_rate, self.learning_rate * 1.5)
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate

@@ -22,7 +22,7 @@ from quietpaw.policy.conditioning import CONDITIONINGS
 from quietpaw.policy.config import DEVICE, TrainConfig
 from quietpaw.learn.lagrange import PIDLagrangian, lambda_cap
 from quietpaw.policy.methods import get_method
-from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian
+from quietpaw.learn.ppo_lagrangian import UPDATE_METRICS, PPOLagrangian, kl_target
 from quietpaw.learn.storage import RolloutStorage, bootstrap
 from quietpaw.task.curriculum import commanded_reference, gait_reward_scale, gait_term_scales
 
@@ -209,6 +209,7 @@ class Trainer:
         scale = gait_reward_scale(cfg.curriculum, iteration, cfg.iterations)
         self.env.set_gait_reward_scales(gait_term_scales(cfg.curriculum, iteration, cfg.iterations))
         self.env.set_commanded_reference(commanded_reference(cfg.curriculum, iteration, cfg.iterations))
+        self.ppo.desired_kl = kl_target(cfg.ppo, iteration, cfg.iterations)
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()

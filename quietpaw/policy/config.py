@@ -19,7 +19,8 @@ from quietpaw.task.cost import CostConfig
 from quietpaw.task.curriculum import CurriculumConfig
 from quietpaw.task.randomization import RandomizationConfig
 from quietpaw.task.rewards import RewardConfig
-from quietpaw.validate import at_least, in_range, integer, is_number, one_of, positive, positive_int, require
+from quietpaw.validate import (at_least, in_range, integer, is_number, one_of, positive, positive_int, require,
+                               run_window)
 
 PRESET_NAMES = ("cpu", "paper")
 DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the learner devices TrainConfig.device accepts
@@ -47,6 +48,11 @@ class PPOConfig:
     learning_rate: float = 1e-3  # initial Adam step size
     schedule: Literal["adaptive", "fixed"] = "adaptive"  # adaptive: KL-driven learning rate
     desired_kl: float = 0.01  # KL target of the adaptive schedule (nats)
+    # The KL target's schedule over the run (`quietpaw.learn.ppo_lagrangian.kl_target`): desired_kl until
+    # the fraction kl_anneal[0] of the run, then geometric to desired_kl_end at kl_anneal[1]. Smaller
+    # steps at the end let the knob settle instead of swinging between checkpoints. None: desired_kl throughout.
+    desired_kl_end: float | None = None
+    kl_anneal: tuple[float, float] = (0.7, 1.0)  # fractions of cfg.iterations where the target starts and ends falling
     min_learning_rate: float = 1e-5  # adaptive schedule floor
     max_learning_rate: float = 1e-2  # adaptive schedule ceiling
     init_action_std: float = 1.0  # initial std of the Gaussian policy (network-output units)
@@ -67,6 +73,10 @@ class PPOConfig:
         for name in ("value_coef", "max_grad_norm", "learning_rate", "desired_kl", "init_action_std",
                      "min_learning_rate", "max_learning_rate"):
             positive(f"ppo.{name}", getattr(self, name))
+        if self.desired_kl_end is not None:
+            positive("ppo.desired_kl_end", self.desired_kl_end)
+        self.kl_anneal = tuple(self.kl_anneal)  # type: ignore[assignment]
+        run_window("ppo.kl_anneal", self.kl_anneal)
         require(self.min_learning_rate <= self.learning_rate <= self.max_learning_rate,
                 "ppo.learning_rate", self.learning_rate,
                 f"a value in [min_learning_rate, max_learning_rate] = "
@@ -112,8 +122,7 @@ class LagrangeConfig:
             require(self.lambda_max_start <= self.lambda_max, "lagrange.lambda_max_start", self.lambda_max_start,
                     f"at most lambda_max = {self.lambda_max} (the cap rises to it)")
         self.cap_rise = tuple(self.cap_rise)  # type: ignore[assignment]
-        require(len(self.cap_rise) == 2 and 0.0 <= self.cap_rise[0] <= self.cap_rise[1] <= 1.0, "lagrange.cap_rise",
-                self.cap_rise, "two fractions of the run, 0 <= start <= end <= 1")
+        run_window("lagrange.cap_rise", self.cap_rise)
         cap0 = self.lambda_max if self.lambda_max_start is None else self.lambda_max_start
         require(self.lambda_init <= cap0, "lagrange.lambda_init", self.lambda_init,
                 f"at most the starting cap = {cap0}")
