@@ -102,5 +102,6 @@ def low_high(name: str, value: object, what: str | None = None) -> None:
 
 def run_window(name: str, value: object) -> None:
     """A window (start, end) of a schedule, as fractions of the run: 0 <= start <= end <= 1."""
-    low_high(name, value, "two fractions of the run, 0 <= start <= end <= 1")
-    require(0.0 <= value[0] and value[1] <= 1.0, name, value, "two fractions of the run, 0 <= start <= end <= 1")  # type: ignore[index]
+    what = "two fractions of the run, 0 <= start <= end <= 1"
+    low_high(name, value, what)
+    require(0.0 <= value[0] and value[1] <= 1.0, name, value, what)  # type: ignore[index]
