@@ -219,14 +219,40 @@ def test_command_curriculum_widens_only_after_good_tracking():
     sampler = C.CommandSampler(cc, np.random.default_rng(0))
     assert sampler.vx_range == cc.curriculum_start_vx
     assert sampler.sample(2000)[:, C.VX].max() <= cc.curriculum_start_vx[1]
-    sampler.record_episodes(np.array([0.9, 0.2, 0.3, 0.4]))  # mean 0.45: stays
+    four = np.arange(4)
+    sampler.record_episodes(four, np.array([0.9, 0.2, 0.3, 0.4]))  # mean 0.45: stays
     assert sampler.vx_range == cc.curriculum_start_vx
-    sampler.record_episodes(np.array([0.8, 0.75]))
-    sampler.record_episodes(np.array([0.9, 0.7]))  # mean 0.79 over 4 episodes: widens
+    sampler.record_episodes(four[:2], np.array([0.8, 0.75]))
+    sampler.record_episodes(four[2:], np.array([0.9, 0.7]))  # mean 0.79 over 4 episodes: widens
     assert sampler.vx_range == (cc.vx[0], cc.curriculum_start_vx[1] + cc.curriculum_step)
     for _ in range(20):
-        sampler.record_episodes(np.ones(4))
+        sampler.record_episodes(four, np.ones(4))
     assert sampler.vx_range == cc.vx  # never beyond the configured range
+
+
+def test_command_curriculum_judges_only_the_environments_at_or_above_its_epsilon():
+    cc = C.CommandConfig(curriculum_episodes=4, curriculum_epsilon=0.5)
+    sampler = C.CommandSampler(cc, np.random.default_rng(0))
+    sampler.set_judged(np.linspace(0.0, 1.0, 8))  # environments 4..7 have epsilon >= 0.5
+    ids = np.arange(8)
+    # the constrained half walks slowly (kernel 0.3), the free half tracks (0.9): the mean over all
+    # eight (0.6) would hold the range, the free half's (0.9) widens it
+    sampler.record_episodes(ids, np.array([0.3] * 4 + [0.9] * 4))
+    assert sampler.vx_range[1] == cc.curriculum_start_vx[1] + cc.curriculum_step
+    # the constrained half alone never counts, however well it tracks
+    for _ in range(3):
+        sampler.record_episodes(ids[:4], np.ones(4))
+    assert sampler.vx_range[1] == cc.curriculum_start_vx[1] + cc.curriculum_step
+    sampler.record_episodes(ids[4:], np.array([0.2, 0.2, 0.3, 0.3]))  # the free half tracks badly: holds
+    assert sampler.vx_range[1] == cc.curriculum_start_vx[1] + cc.curriculum_step
+    # one fixed epsilon below the threshold (an Oracle at 0.2), or none: every episode counts
+    for eps in (np.full(4, 0.2), np.full(4, np.nan)):
+        fixed = C.CommandSampler(cc, np.random.default_rng(0))
+        fixed.set_judged(eps)
+        fixed.record_episodes(np.arange(4), np.full(4, 0.9))
+        assert fixed.vx_range[1] == cc.curriculum_start_vx[1] + cc.curriculum_step
+    with pytest.raises(ConfigError, match=r"commands.curriculum_epsilon.*1.5"):
+        C.CommandConfig(curriculum_epsilon=1.5)
 
 
 def test_env_config_gives_the_action_mapping_and_command_defaults_the_export_writes():

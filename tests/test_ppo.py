@@ -229,6 +229,24 @@ def test_time_outs_are_bootstrapped_and_morl_pays_the_weighted_cost():
     assert (trainer.current_lagrange() == 0).all()  # MORL is unconstrained
 
 
+def test_the_trainer_tells_the_command_curriculum_which_environments_it_judges():
+    """The cpu preset's curriculum counts only the envs at epsilon >= 0.5: CNCP's louder half, a fixed
+    epsilon's every env (an Oracle below 0.5 has no env above it), and every env of a method without epsilon."""
+    judged = {}
+    for method, extra in (("cncp", {}), ("saferl", {"epsilon": 0.2}), ("ppo", {})):
+        cfg = make_train_config(method, num_envs=8, iterations=1, network=NET, torch_threads=1, physics_threads=1,
+                                **extra)
+        assert cfg.env.commands.curriculum_epsilon == 0.5
+        env = Go2Env(cfg.env, cfg.num_envs, seed=0, num_threads=1)
+        try:
+            Trainer(cfg, env)
+            judged[method] = env.commands_sampler.judged
+        finally:
+            env.close()
+    assert judged["cncp"].tolist() == [False] * 4 + [True] * 4  # eps_i = i / 7
+    assert judged["saferl"] is None and judged["ppo"] is None
+
+
 @pytest.mark.slow
 def test_cncp_has_a_multiplier_per_env_and_saferl_one_shared():
     lagrange = {}

@@ -12,6 +12,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Any, cast
 
 from quietpaw.demo.results import TABLE_COLUMNS
 
@@ -28,7 +29,7 @@ def video_frames(path: Path) -> int:
     import imageio.v2 as imageio
 
     with imageio.get_reader(path) as reader:
-        return reader.count_frames()  # type: ignore[attr-defined]  # imageio types the base class
+        return cast(Any, reader).count_frames()  # older imageio releases type only the base class
 
 
 def verify_demo_output(out_dir: str | os.PathLike, require_quieter: bool = True) -> list[str]:

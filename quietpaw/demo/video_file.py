@@ -10,7 +10,7 @@ import io
 import os
 from collections.abc import Iterable
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO, cast
 
 import numpy as np
 from PIL import Image
@@ -60,7 +60,7 @@ def _write_mp4(frames: Iterable[np.ndarray], path: Path, fps: float) -> int:
     with imageio.get_writer(path, format="FFMPEG", fps=fps, codec="libx264", quality=7, macro_block_size=2,
                             pixelformat="yuv420p", ffmpeg_log_level="error") as writer:
         for frame in frames:
-            writer.append_data(frame)  # type: ignore[attr-defined]  # imageio types the base class
+            cast(Any, writer).append_data(frame)  # older imageio releases type only the base class
             count += 1
     return count
 

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Protocol
 
+import numpy as np
 import torch
 
 from quietpaw.config import ConfigError
@@ -64,6 +65,9 @@ class TaskEnv(Protocol):
     def set_commanded_reference(self, on: bool) -> None:
         """Whether the walked-speed cost reference reads the commanded speed in the coming iteration."""
 
+    def set_epsilon(self, epsilon: np.ndarray) -> None:
+        """Each environment's constraint level [N] (NaN where none), for the command curriculum."""
+
     def state_dict(self) -> dict: ...
 
     def load_state_dict(self, state: dict) -> None: ...
@@ -110,6 +114,7 @@ class Trainer:
         self.cfg, self.env = cfg, env
         self.method = get_method(cfg.method)
         self.epsilon = assign_epsilon(cfg)  # [N] on the CPU; the storage holds the device copy
+        env.set_epsilon(self.epsilon.numpy())
         self.model = ActorCritic(CONDITIONINGS[self.method.conditioning], env.num_obs, env.num_critic_obs,
                                  env.num_actions, cfg.network, cfg.ppo.init_action_std,
                                  cfg.ppo.normalize_observations).to(self.device)

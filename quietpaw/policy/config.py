@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from quietpaw.policy.methods import METHODS, get_method
+from quietpaw.task.commands import CommandConfig
 from quietpaw.task.config import EnvConfig
 from quietpaw.task.cost import CostConfig
 from quietpaw.task.curriculum import CurriculumConfig
@@ -278,9 +279,11 @@ class TrainConfig:
 _PRESETS: dict[str, dict] = {
     "cpu": dict(iterations=1000,
                 env=EnvConfig(rewards=RewardConfig(sigma_neg=0.05),
+                              commands=CommandConfig(curriculum_epsilon=0.5),
                               cost=CostConfig(reference="achieved", e_ref=0.44, delta_l_db=10.0),
                               randomization=RandomizationConfig(elliptic_cone_share=0.5)),
-                ppo=PPOConfig(init_action_std=0.5), lagrange=LagrangeConfig(lambda_max=6.0),
+                ppo=PPOConfig(init_action_std=0.5),
+                lagrange=LagrangeConfig(lambda_max=10.0, lambda_max_start=6.0, cap_rise=(0.6, 0.8)),
                 curriculum=CurriculumConfig(commanded_reference_until=0.6)),
     "paper": dict(num_envs=4000, iterations=10000, checkpoint_interval=500, network=NetworkConfig()),
 }

@@ -15,7 +15,7 @@ import numpy as np
 
 from quietpaw.config import ConfigError
 from quietpaw.task.gait import GAITS
-from quietpaw.validate import low_high, require
+from quietpaw.validate import in_range, low_high, require
 
 COMMAND_NAMES = ("vx", "vy", "yaw_rate", "gait_frequency", "gait_phase", "gait_offset", "gait_bound",
                  "stance_duration", "swing_height", "body_height")
@@ -36,6 +36,11 @@ class CommandConfig:
         towards `vx` whenever the last `curriculum_episodes` ended episodes tracked their
         commands with a mean tracking_lin_vel kernel of at least `curriculum_threshold`
         (of its maximum 1).
+    curriculum_epsilon: only the episodes of environments with epsilon >= this count towards that
+        mean (`set_judged`): the constraint slows the quiet end on purpose, so under it the mean
+        over every epsilon can stay below the threshold although the louder half tracks every
+        command (docs/experiments/2026-12-22-cap10-kl-slide.md). Where no environment reaches it
+        (one fixed epsilon below it, or a method without epsilon), every episode counts.
         The framework the paper builds on grows its command ranges the same way: with the
         full range from the start, most commands are far from what an untrained policy
         does and the exp tracking kernel gives no gradient.
@@ -56,6 +61,7 @@ class CommandConfig:
     curriculum_step: float = 0.25
     curriculum_threshold: float = 0.7
     curriculum_episodes: int = 256
+    curriculum_epsilon: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "yaw_rate", "gait_frequency", "stance_duration", "swing_height", "body_height"):
@@ -68,6 +74,7 @@ class CommandConfig:
             raise ConfigError(f"commands.gaits: unknown gait(s) {unknown or self.gaits}; "
                               f"expected some of {list(GAITS)}")
         require(self.resample_s > 0, "commands.resample_s", self.resample_s, "a time > 0 s")
+        in_range("commands.curriculum_epsilon", self.curriculum_epsilon, 0.0, 1.0)
         lo, hi = self.curriculum_start_vx
         if self.curriculum:
             require(self.vx[0] <= lo <= hi <= self.vx[1], "commands.curriculum_start_vx", self.curriculum_start_vx,
@@ -94,13 +101,24 @@ class CommandSampler:
         self.gait_table = np.array([GAITS[g] for g in cfg.gaits])
         self.vx_range = cfg.curriculum_start_vx if cfg.curriculum else cfg.vx
         self._tracking_sum, self._episodes = 0.0, 0
+        self.judged: np.ndarray | None = None  # (N,) bool: whose episodes the curriculum counts; None: all
 
-    def record_episodes(self, tracking: np.ndarray) -> None:
-        """Curriculum: take the mean tracking kernels (in [0, 1]) of episodes that just ended;
-        every `curriculum_episodes` episodes, widen the vx range one step if they tracked well."""
+    def set_judged(self, epsilon: np.ndarray) -> None:
+        """The constraint level of each environment (N,), NaN where it has none: from now on the
+        curriculum counts the episodes of those with epsilon >= `curriculum_epsilon`, or of all
+        when none has."""
+        judged = np.asarray(epsilon, dtype=float) >= self.cfg.curriculum_epsilon
+        self.judged = judged if judged.any() else None
+
+    def record_episodes(self, ids: np.ndarray, tracking: np.ndarray) -> None:
+        """Curriculum: take the mean tracking kernels (in [0, 1]) of the episodes of environments `ids`
+        that just ended, those `set_judged` counts; every `curriculum_episodes` such episodes, widen
+        the vx range one step if they tracked well."""
         c = self.cfg
         if not c.curriculum:
             return
+        if self.judged is not None:
+            tracking = tracking[self.judged[ids]]
         self._tracking_sum += float(np.sum(tracking))
         self._episodes += int(np.size(tracking))
         if self._episodes >= c.curriculum_episodes:

@@ -129,6 +129,13 @@ class Go2Env:
         (the trunk speed is still smoothed meanwhile, so switching off needs no warm-up)."""
         self.commanded_reference = bool(on)
 
+    def set_epsilon(self, epsilon: np.ndarray) -> None:
+        """Each environment's constraint level (N,; NaN where the method has none), for the command
+        curriculum, which judges tracking on the environments `commands.curriculum_epsilon` names."""
+        if np.shape(epsilon) != (self.num_envs,):
+            raise ValueError(f"epsilon of shape {np.shape(epsilon)}: expected ({self.num_envs},)")
+        self.commands_sampler.set_judged(epsilon)
+
     def fix_commands(self, vx, vy=0.0, yaw_rate=0.0) -> None:
         """Hold the environments at these velocity commands (evaluation), no resampling; each
         of vx, vy, yaw_rate is a number or one value per environment (N,)."""

@@ -49,7 +49,7 @@ class EpisodeStatistics:
         for n, v in self.terms.items():
             ep[f"rew/{n}"] = float((v[ids] / (steps * dt)).mean())
         if "tracking_lin_vel" in self.terms:  # command curriculum: mean kernel in [0, 1]
-            self.sampler.record_episodes(self.terms["tracking_lin_vel"][ids] /
+            self.sampler.record_episodes(ids, self.terms["tracking_lin_vel"][ids] /
                                          (steps * dt * cfg.rewards.tracking_lin_vel))
         ep["curriculum/vx_max"] = self.sampler.vx_range[1]
         return ep, mean_cost
