@@ -36,14 +36,15 @@ class CommandConfig:
         towards `vx` whenever the last `curriculum_episodes` ended episodes tracked their
         commands with a mean tracking_lin_vel kernel of at least `curriculum_threshold`
         (of its maximum 1).
-    curriculum_epsilon: only the episodes of environments with epsilon >= this count towards that
-        mean (`set_judged`): the constraint slows the quiet end on purpose, so under it the mean
-        over every epsilon can stay below the threshold although the louder half tracks every
-        command (docs/experiments/2026-12-22-cap10-kl-slide.md). Where no environment reaches it
-        (one fixed epsilon below it, or a method without epsilon), every episode counts.
         The framework the paper builds on grows its command ranges the same way: with the
         full range from the start, most commands are far from what an untrained policy
         does and the exp tracking kernel gives no gradient.
+    curriculum_epsilon: only the episodes of environments with epsilon >= this count towards that
+        mean (`set_judged`): the constraint slows the quiet end on purpose, so under it the mean
+        over every epsilon can stay below the threshold although the louder half tracks every
+        command (docs/experiments/2026-12-22-cap10-kl-slide.md;
+        measured in 2026-12-24-curriculum-epsilon.md). Where no environment reaches it
+        (one fixed epsilon below it, or a method without epsilon), every episode counts.
     """
 
     vx: tuple[float, float] = (-0.5, 2.25)
